@@ -1,0 +1,7 @@
+"""Allow ``python -m neurodyn_nav``."""
+
+import sys
+
+from neurodyn_nav.cli import main
+
+sys.exit(main())

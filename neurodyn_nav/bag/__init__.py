@@ -1,0 +1,1 @@
+"""Record, replay and report rosbag2 bags with the rosbags library."""

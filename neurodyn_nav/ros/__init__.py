@@ -1,0 +1,1 @@
+"""Thin rclpy wrappers around the core: messages to arrays, parameters, QoS."""

@@ -1,0 +1,34 @@
+"""Test session set-up: DDS on loopback only, and a ROS domain of this session's own."""
+
+import fcntl
+import os
+import pathlib
+import tempfile
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+_LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / 'neurodyn_nav_domains'
+_held_lock = None
+
+
+def _claim_domain_id():
+    """Hold an exclusive file lock on a free domain id (1..100) for the whole session."""
+    global _held_lock
+    _LOCK_DIR.mkdir(exist_ok=True)
+    for domain in range(1, 101):
+        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _held_lock = handle
+        return domain
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100 (all locked by other test sessions)')
+
+
+if 'NEURODYN_NAV_DOMAIN_CLAIMED' not in os.environ:
+    os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+    os.environ['NEURODYN_NAV_DOMAIN_CLAIMED'] = '1'
