@@ -1,0 +1,473 @@
+"""
+The neural field: additive neural dynamics over (x, y, heading), eqns (6) and (7).
+
+``dxi/dt = -A xi + sum_j w_ij [xj]^+ + I_i`` with ``I_i = +E`` at the target, ``-E`` at obstacle
+neurons and 0 elsewhere; ``w_ij`` from :mod:`neurodyn_nav.core.lattice`.
+
+Integration (documented in docs/planner.md): exponential Euler, exact for the decay term with the
+lateral and external input held over the step,
+
+    x(t + dt) = a x(t) + (1 - a)/A * (sum_j w_ij [xj(t)]^+ + I_i),   a = exp(-A dt),
+
+which is stable for every ``dt > 0`` (a convex combination of the old value and the local
+equilibrium, whose map is a contraction because ``sum_j w_ij < A`` for the paper's numbers). The
+default ``dt = 1`` (ten decay time constants) makes one update one hop of propagation, the fastest
+any local update can propagate activity.
+
+Representation: with the paper's parameters activity falls about tenfold per hop, so plain float64
+underflows about 300 hops from the target. By default (``log_domain=True``) each neuron stores the
+sign and the natural log of ``|x|``, and the weighted sum is a log-sum-exp: the same dynamics,
+computed in a representation that cannot underflow. ``log_domain=False`` is the paper's plain form.
+"""
+
+from dataclasses import dataclass, fields
+import math
+import time
+
+from neurodyn_nav.core.lattice import build_lattice
+import numpy as np
+
+
+class GoalError(ValueError):
+    """A target that cannot be used (off the map, inside an obstacle, malformed)."""
+
+
+@dataclass
+class FieldParams:
+    """Parameters of the neural field; defaults are the paper's (section 4.1)."""
+
+    n_theta: int = 24           # heading bins
+    A: float = 10.0             # passive decay rate [1/time]
+    mu: float = 1.0             # lateral weight scale, w = mu/d
+    r0: float = 2.0             # connection radius [state-space units]
+    E: float = 100.0            # external input magnitude
+    dt: float = 1.0             # model time per update [time]
+    step_cells: float = 1.0     # arc length of one motion [cells]
+    heading_scale: float = 1.0  # length of one heading bin in state space [cells]
+    log_domain: bool = True     # False: the paper's plain float64 form (underflows ~300 hops out)
+    settle_tol: float = 1e-6    # largest change of ln(activity) for "settled"
+    skip_tol: float = 1e-12     # a change of ln(activity) below this does not wake neighbours
+
+    _RANGES = {
+        'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
+        'E': (1e-9, 1e12), 'dt': (1e-9, 1e9), 'step_cells': (0.5, 10.0),
+        'heading_scale': (1e-3, 1e3), 'settle_tol': (0.0, 1.0),
+        'skip_tol': (0.0, 1e-3),
+    }
+
+    def validate(self):
+        """Raise ValueError naming the first parameter out of its range."""
+        for name, (low, high) in self._RANGES.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'planner parameter {name} must be a number, got {value!r}')
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(f'planner parameter {name}={value!r} is out of range '
+                                 f'[{low}, {high}]')
+        if int(self.n_theta) != self.n_theta:
+            raise ValueError(f'planner parameter n_theta must be an integer, got {self.n_theta}')
+        if not isinstance(self.log_domain, bool):
+            raise ValueError(f'planner parameter log_domain must be true or false, got '
+                             f'{self.log_domain!r}')
+        return self
+
+    @classmethod
+    def from_dict(cls, values, *, source='parameters'):
+        """Build from a mapping, rejecting unknown names; ``source`` names it in errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'{source}: unknown planner parameter(s) {unknown}; '
+                             f'known: {sorted(known)}')
+        return cls(**dict(values)).validate()
+
+
+class NeuralField:
+    """
+    The activity landscape over a grid, its inputs, its dynamics and its ascent.
+
+    A neuron is addressed as ``(k, iy, ix)``; arrays are ``[k, iy, ix]``.
+    """
+
+    def __init__(self, geometry, params=None, *, obstacles=None):
+        """Create a field with zero activity over ``geometry`` (a GridGeometry)."""
+        self.params = (params or FieldParams()).validate()
+        p = self.params
+        self.geometry = geometry
+        self.lattice = build_lattice(int(p.n_theta), step_cells=p.step_cells, mu=p.mu, r0=p.r0,
+                                     heading_scale=p.heading_scale)
+        self.n_theta = self.lattice.n_theta
+        self.shape = (self.n_theta, geometry.ny, geometry.nx)
+        self._pad = self.lattice.pad
+        self._decay = math.exp(-p.A * p.dt)
+        self._gain = (1.0 - self._decay) / p.A
+        padded = (self.n_theta, geometry.ny + 2 * self._pad, geometry.nx + 2 * self._pad)
+        if p.log_domain:
+            self._state = np.full(padded, -np.inf)  # ln|x|
+            self._positive = np.full(padded, -np.inf)  # ln(x) where x > 0, else -inf
+            self._negative = np.zeros(self.shape, dtype=bool)  # sign of x (True: x < 0)
+        else:
+            self._state = np.zeros(padded)  # x
+            self._positive = self._negative = None
+        self._dirty = None  # [y0, y1, x0, x1] cells whose neighbourhood changed (log domain)
+        self._obstacles = np.zeros((geometry.ny, geometry.nx), dtype=bool)
+        self._target = None          # tuple of index arrays (k, iy, ix), or None
+        self._target_cell = None     # (ix, iy)
+        self._target_heading = None  # k or None (any heading)
+        self.iterations = 0
+        self.update_seconds = 0.0
+        self.last_delta = math.inf
+        self.last_new_positive = 0
+        self._lookup = [list(self.lattice.motions(k)) for k in range(self.n_theta)]
+        if obstacles is not None:
+            self.set_obstacles(obstacles)
+
+    # ----------------------------------------------------------------------------- inputs
+    def set_obstacles(self, mask):
+        """Set the obstacle cells (bool ``[iy, ix]``): every heading of them gets ``-E``."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._obstacles.shape:
+            raise ValueError(f'obstacle mask has shape {mask.shape}, expected '
+                             f'{self._obstacles.shape}')
+        if self._target_cell is not None and mask[self._target_cell[1], self._target_cell[0]]:
+            raise GoalError('the new obstacles cover the target cell '
+                            f'{self._target_cell}: keep the target out of obstacles')
+        diff = mask != self._obstacles
+        if diff.any():
+            rows = np.flatnonzero(diff.any(axis=1))
+            cols = np.flatnonzero(diff.any(axis=0))
+            self._mark_dirty(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+        self._obstacles = mask.copy()
+
+    @property
+    def obstacles(self):
+        """Return the obstacle cells (bool ``[iy, ix]``, read-only view)."""
+        view = self._obstacles.view()
+        view.flags.writeable = False
+        return view
+
+    def neuron_of(self, x, y, yaw=None):
+        """
+        Return the neuron ``(k, iy, ix)`` nearest to pose (x, y, yaw) [m, rad], or None.
+
+        ``yaw=None`` gives heading bin 0.
+        """
+        cell = self.geometry.cell_of(x, y)
+        if cell is None:
+            return None
+        k = 0 if yaw is None else self.heading_bin(yaw)
+        return k, cell[1], cell[0]
+
+    def heading_bin(self, yaw):
+        """Return the heading bin nearest to ``yaw`` [rad] (REP 103)."""
+        if not math.isfinite(yaw):
+            raise ValueError(f'yaw must be finite, got {yaw!r}')
+        return int(round(yaw / (2.0 * math.pi / self.n_theta))) % self.n_theta
+
+    def pose_of(self, neuron):
+        """Return the configuration (x, y, yaw) [m, rad] of neuron ``(k, iy, ix)``."""
+        k, iy, ix = neuron
+        x, y = self.geometry.center(ix, iy)
+        yaw = math.remainder(2.0 * math.pi * k / self.n_theta, 2.0 * math.pi)
+        return x, y, yaw
+
+    def set_target(self, x, y, yaw=None):
+        """
+        Put ``+E`` on the target: one neuron when ``yaw`` is given, all headings otherwise.
+
+        Raises GoalError (and keeps the old target) when the goal is malformed, off the map or in
+        an obstacle cell.
+        """
+        for name, value in (('x', x), ('y', y)) + ((('yaw', yaw),) if yaw is not None else ()):
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise GoalError(f'goal {name} must be a finite number, got {value!r}')
+        cell = self.geometry.cell_of(x, y)
+        if cell is None:
+            g = self.geometry
+            raise GoalError(f'goal ({x:.3f}, {y:.3f}) is off the map (x in [{g.origin_x}, '
+                            f'{g.origin_x + g.nx * g.resolution}], y in [{g.origin_y}, '
+                            f'{g.origin_y + g.ny * g.resolution}])')
+        ix, iy = cell
+        if self._obstacles[iy, ix]:
+            raise GoalError(f'goal ({x:.3f}, {y:.3f}) is inside an obstacle (cell {ix}, {iy})')
+        if yaw is None:
+            ks = np.arange(self.n_theta)
+            self._target_heading = None
+        else:
+            self._target_heading = self.heading_bin(yaw)
+            ks = np.array([self._target_heading])
+        self._mark_target_dirty()
+        self._target = (ks, np.full(ks.shape, iy), np.full(ks.shape, ix))
+        self._target_cell = (ix, iy)
+        self._mark_target_dirty()
+
+    def _mark_target_dirty(self):
+        if self._target_cell is not None:
+            ix, iy = self._target_cell
+            self._mark_dirty(iy, iy + 1, ix, ix + 1)
+
+    def clear_target(self):
+        """Remove the target input (the landscape then decays)."""
+        self._mark_target_dirty()
+        self._target = None
+        self._target_cell = None
+        self._target_heading = None
+
+    @property
+    def target_cell(self):
+        """Return the target cell ``(ix, iy)`` or None."""
+        return self._target_cell
+
+    def at_target(self, neuron):
+        """Return True when ``neuron`` is a target neuron."""
+        if self._target_cell is None:
+            return False
+        k, iy, ix = neuron
+        if (ix, iy) != self._target_cell:
+            return False
+        return self._target_heading is None or k == self._target_heading
+
+    # ----------------------------------------------------------------------------- dynamics
+    def _interior(self, plane=None):
+        p = self._pad
+        ny, nx = self.geometry.ny, self.geometry.nx
+        if plane is None:
+            return self._state[:, p:p + ny, p:p + nx]
+        return self._state[plane, p:p + ny, p:p + nx]
+
+    def _shifted(self, source, k_next, dx, dy):
+        p = self._pad
+        ny, nx = self.geometry.ny, self.geometry.nx
+        return source[k_next, p + dy:p + dy + ny, p + dx:p + dx + nx]
+
+    def _lateral_linear(self, positive):
+        out = np.zeros(self.shape)
+        for k in range(self.n_theta):
+            for _, dx, dy, k2, w in self._lookup[k]:
+                out[k] += w * self._shifted(positive, k2, dx, dy)
+        return out
+
+    def update(self, count=1):
+        """Advance the dynamics by ``count`` updates (each ``dt`` of model time)."""
+        start = time.perf_counter()
+        for _ in range(int(count)):
+            if self.params.log_domain:
+                self._update_log()
+            else:
+                self._update_linear()
+            self.iterations += 1
+        self.update_seconds += time.perf_counter() - start
+
+    def _update_linear(self):
+        E = self.params.E
+        positive = np.maximum(self._state, 0.0)
+        lateral = self._lateral_linear(positive)
+        if self._target is not None:
+            lateral[self._target] += E
+        lateral[:, self._obstacles] -= E
+        old = self._interior()
+        new = self._decay * old + self._gain * lateral
+        both = (old > 0) & (new > 0)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            delta = np.abs(np.log(new[both]) - np.log(old[both]))
+        self.last_delta = float(delta.max()) if delta.size else 0.0
+        self.last_new_positive = int(np.count_nonzero((new > 0) & ~(old > 0)))
+        old[...] = new
+
+    def _mark_dirty(self, y0, y1, x0, x1):
+        """Mark cells [y0:y1, x0:x1] (all headings) as changed: the next update recomputes them."""
+        if self._dirty is None:
+            self._dirty = [y0, y1, x0, x1]
+        else:
+            d = self._dirty
+            self._dirty = [min(d[0], y0), max(d[1], y1), min(d[2], x0), max(d[3], x1)]
+
+    def _update_log(self):
+        """
+        One update in the log domain, over the region that can change.
+
+        A neuron whose own value and whose neighbours' values did not change in the last update
+        gets exactly the same result again, so only the bounding box of last update's changes,
+        grown by one motion, is recomputed. The result is bit-identical to a full update.
+        """
+        if self._dirty is None:
+            self.last_delta = 0.0
+            self.last_new_positive = 0
+            return
+        g, pad = self.geometry, self._pad
+        y0, y1, x0, x1 = self._dirty
+        y0, x0 = max(0, y0 - pad), max(0, x0 - pad)
+        y1, x1 = min(g.ny, y1 + pad), min(g.nx, x1 + pad)
+        E = self.params.E
+        log_gain = math.log(self._gain)
+        log_decay = math.log(self._decay) if self._decay > 0.0 else -math.inf
+        log_input = log_gain + math.log(E)
+        logmag, pos, negative = self._state, self._positive, self._negative
+        obstacles = self._obstacles[y0:y1, x0:x1]
+        any_obstacle = bool(obstacles.any())
+        changed = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+        delta, new_positive = 0.0, 0
+        results = []
+        skip_tol = self.params.skip_tol
+        for k in range(self.n_theta):
+            old = logmag[k, pad + y0:pad + y1, pad + x0:pad + x1]
+            old_pos = pos[k, pad + y0:pad + y1, pad + x0:pad + x1]
+            old_neg = negative[k, y0:y1, x0:x1]
+            # ln of gain*(sum_j w_ij [x_j]^+ + (a/gain) [x_i]^+): one log-sum-exp of 7 terms.
+            terms = [pos[k2, pad + y0 + dy:pad + y1 + dy, pad + x0 + dx:pad + x1 + dx]
+                     + math.log(w) for _, dx, dy, k2, w in self._lookup[k]]
+            if log_decay > -math.inf:
+                terms.append(old_pos + (log_decay - log_gain))
+            top = terms[0].copy()
+            for term in terms[1:]:
+                np.maximum(top, term, out=top)
+            empty = top == -np.inf
+            top[empty] = 0.0
+            acc = np.zeros_like(top)
+            for term in terms:
+                term -= top
+                np.exp(term, out=term)
+                acc += term
+            with np.errstate(divide='ignore'):
+                np.log(acc, out=acc)
+            acc += top + log_gain
+            acc[empty] = -np.inf
+            new = acc
+            if self._target is not None:
+                tk, tiy, tix = self._target
+                sel = (tk == k) & (tiy >= y0) & (tiy < y1) & (tix >= x0) & (tix < x1)
+                if sel.any():
+                    ty, tx = tiy[sel] - y0, tix[sel] - x0
+                    new[ty, tx] = np.logaddexp(new[ty, tx], log_input)
+            # Negative contributions: a*|x_i| where x_i < 0, gain*E at obstacle neurons.
+            new_neg = np.zeros_like(old_neg)
+            sub = old_neg | obstacles if any_obstacle else old_neg
+            if sub.any():
+                neg = np.where(old_neg[sub], old[sub] + log_decay, -np.inf)
+                if any_obstacle:
+                    hit = obstacles[sub]
+                    neg[hit] = np.logaddexp(neg[hit], log_input)
+                p_sel = new[sub]
+                wins = p_sel > neg
+                with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+                    mag = np.where(wins, p_sel + np.log1p(-np.exp(neg - p_sel)),
+                                   neg + np.log1p(-np.exp(p_sel - neg)))
+                mag[p_sel == neg] = -np.inf
+                new[sub] = mag
+                new_neg[sub] = ~wins & (mag > -np.inf)
+            new_pos = np.where(new_neg, -np.inf, new)
+            was_positive = old_pos > -np.inf
+            now_positive = new_pos > -np.inf
+            both = was_positive & now_positive
+            if both.any():
+                delta = max(delta, float(np.abs(new_pos[both] - old_pos[both]).max()))
+            new_positive += int(np.count_nonzero(now_positive & ~was_positive))
+            if skip_tol > 0.0:
+                with np.errstate(invalid='ignore'):
+                    moved = (new != old) & ~(np.abs(new - old) <= skip_tol)
+            else:
+                moved = new != old
+            changed |= moved | (new_neg != old_neg)
+            results.append((new, new_pos, new_neg))
+        # Write after all headings are computed (a Jacobi update, not Gauss-Seidel).
+        for k, (new, new_pos, new_neg) in enumerate(results):
+            logmag[k, pad + y0:pad + y1, pad + x0:pad + x1] = new
+            pos[k, pad + y0:pad + y1, pad + x0:pad + x1] = new_pos
+            negative[k, y0:y1, x0:x1] = new_neg
+        self.last_delta = delta
+        self.last_new_positive = new_positive
+        rows = np.flatnonzero(changed.any(axis=1))
+        if rows.size == 0:
+            self._dirty = None
+        else:
+            cols = np.flatnonzero(changed.any(axis=0))
+            self._dirty = [y0 + int(rows[0]), y0 + int(rows[-1]) + 1,
+                           x0 + int(cols[0]), x0 + int(cols[-1]) + 1]
+
+    @property
+    def settled(self):
+        """Return True when the last update made no neuron newly positive, moved ln(x) < tol."""
+        return (self.iterations > 0 and self.last_new_positive == 0
+                and self.last_delta < self.params.settle_tol)
+
+    @property
+    def ms_per_update(self):
+        """Mean wall time of one update so far [ms]."""
+        return 1000.0 * self.update_seconds / self.iterations if self.iterations else 0.0
+
+    # ----------------------------------------------------------------------------- read-out
+    def log_activity(self):
+        """Return ``ln(x)`` for positive neurons and -inf elsewhere, ``[k, iy, ix]`` (a copy)."""
+        interior = self._interior()
+        if self.params.log_domain:
+            p, g = self._pad, self.geometry
+            return self._positive[:, p:p + g.ny, p:p + g.nx].copy()
+        with np.errstate(divide='ignore'):
+            return np.where(interior > 0, np.log(np.maximum(interior, 1e-320)), -np.inf)
+
+    def activity(self):
+        """Return the activity ``x`` itself, ``[k, iy, ix]`` (float64: may underflow to 0)."""
+        interior = self._interior()
+        if not self.params.log_domain:
+            return interior.copy()
+        out = np.exp(interior)
+        out[self._negative] *= -1.0
+        return out
+
+    def _value(self, k, iy, ix):
+        """Return a comparable value of a neuron: ln(x) if x > 0 else -inf."""
+        if self.params.log_domain:
+            return float(self._positive[k, iy + self._pad, ix + self._pad])
+        value = self._state[k, iy + self._pad, ix + self._pad]
+        return math.log(value) if value > 0.0 else -math.inf
+
+    def neighbours(self, neuron):
+        """Yield ``(slot, neighbour)`` for the motions from ``neuron`` that stay on the map."""
+        k, iy, ix = neuron
+        for slot, dx, dy, k2, _ in self._lookup[k]:
+            jx, jy = ix + dx, iy + dy
+            if 0 <= jx < self.geometry.nx and 0 <= jy < self.geometry.ny:
+                yield slot, (k2, jy, jx)
+
+    def next_location(self, neuron):
+        """
+        Return the command location of eqn (7): the neighbour with the largest activity.
+
+        None when no free neighbour has positive activity.
+
+        Obstacle neurons are never chosen; ties go to the first motion in
+        :data:`~neurodyn_nav.core.lattice.MOTION_NAMES` order.
+        """
+        best, best_value = None, -math.inf
+        for _, candidate in self.neighbours(neuron):
+            if self._obstacles[candidate[1], candidate[2]]:
+                continue
+            value = self._value(*candidate)
+            if value > best_value:
+                best, best_value = candidate, value
+        return best
+
+    def rollout(self, neuron, steps):
+        """
+        Repeat the ascent from ``neuron`` up to ``steps`` times; return the neurons visited.
+
+        The list starts with ``neuron``; it stops early at the target, at a neuron with no
+        positive neighbour, or where the ascent would revisit a neuron.
+        """
+        path = [tuple(int(v) for v in neuron)]
+        seen = {path[0]}
+        for _ in range(int(steps)):
+            if self.at_target(path[-1]):
+                break
+            nxt = self.next_location(path[-1])
+            if nxt is None or nxt in seen:
+                break
+            path.append(nxt)
+            seen.add(nxt)
+        return path
+
+    def has_activity_near(self, neuron):
+        """Return True when ``neuron`` or a free neighbour of it has positive activity."""
+        if self._value(*neuron) > -math.inf:
+            return True
+        return self.next_location(neuron) is not None

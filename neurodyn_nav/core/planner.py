@@ -1,0 +1,162 @@
+"""
+The planner as the nodes and the runner use it: world + neural field + present location.
+
+One object holds the static map, the dynamic obstacle layer, the goal and the robot's present
+location, runs the network in cycles, and reads out the command location (eqn 7) and the rollout
+ahead. The ROS planner node and the headless runner both drive this class; neither re-implements
+any of it. Bad input raises ValueError (MapError, GoalError) and leaves the planner as it was.
+"""
+
+from dataclasses import dataclass
+import math
+
+from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
+from neurodyn_nav.core.world import MapError, OccupancyMap, resample, World
+import numpy as np
+
+WAITING_FOR_MAP = 'waiting for map'
+WAITING_FOR_GOAL = 'waiting for goal'
+WAITING_FOR_POSE = 'waiting for odometry'
+WAITING_FOR_ACTIVITY = 'waiting for activity'
+PLANNING = 'planning'
+REACHED = 'reached'
+UNREACHABLE = 'unreachable'
+
+
+@dataclass
+class PlanStatus:
+    """The outcome of one planner cycle."""
+
+    state: str
+    command: tuple = None     # (x, y, yaw) [m, rad] of the next command location, or None
+    plan: tuple = ()          # rollout poses ((x, y, yaw), ...), starting at the present location
+    present: tuple = None     # (x, y, yaw) of the present neuron
+    ms_per_update: float = 0.0
+    iterations: int = 0
+
+
+class Planner:
+    """World, field, goal and present location; :meth:`cycle` runs the network and reads it out."""
+
+    def __init__(self, field_params=None, *, robot_radius=0.0, unknown_is_obstacle=True,
+                 horizon=12):
+        """Create an empty planner (no map yet); ``robot_radius`` [m], ``horizon`` [steps]."""
+        self.field_params = (field_params or FieldParams()).validate()
+        if not (math.isfinite(robot_radius) and robot_radius >= 0.0):
+            raise ValueError(f'robot_radius must be >= 0, got {robot_radius!r}')
+        if not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f'horizon must be an integer >= 1, got {horizon!r}')
+        self.robot_radius = float(robot_radius)
+        self.unknown_is_obstacle = bool(unknown_is_obstacle)
+        self.horizon = horizon
+        self.world = None
+        self.field = None
+        self.goal = None        # (x, y, yaw or None)
+        self.present = None     # neuron (k, iy, ix)
+        self._dynamic = None    # (data int8 [iy, ix], GridGeometry) as last given
+
+    # ----------------------------------------------------------------------------- inputs
+    def set_map(self, occupancy_map):
+        """
+        Set the static map; rebuild the field when the geometry changes, else keep it.
+
+        Returns True when the goal had to be dropped (off the new map or inside an obstacle).
+        """
+        if not isinstance(occupancy_map, OccupancyMap):
+            raise MapError(f'expected an OccupancyMap, got {type(occupancy_map).__name__}')
+        world = World(occupancy_map, robot_radius=self.robot_radius,
+                      unknown_is_obstacle=self.unknown_is_obstacle)
+        if self._dynamic is not None:
+            world.set_dynamic(self._dynamic_mask(world.geometry))
+        same = self.field is not None and self.field.geometry == world.geometry
+        field = self.field if same else NeuralField(world.geometry, self.field_params)
+        goal = self.goal
+        if goal is not None and not world.is_free(goal[0], goal[1]):
+            field.clear_target()  # keep the map, drop a goal now off it or inside an obstacle
+            goal = None
+        field.set_obstacles(world.occupied())
+        if goal is not None and not same:
+            field.set_target(*goal)
+        dropped = self.goal is not None and goal is None
+        self.world, self.field, self.goal = world, field, goal
+        if not same:
+            self.present = None
+        return dropped
+
+    def _dynamic_mask(self, geometry):
+        data, source = self._dynamic
+        if source != geometry:
+            data = resample(data, source, geometry)
+            return data >= 50
+        return np.asarray(data) >= 50
+
+    def set_obstacles(self, data, geometry):
+        """
+        Replace the dynamic layer with grid ``data`` [iy, ix] (>= 50 occupied) in ``geometry``.
+
+        An empty grid (no occupied cell) clears the layer. Raises GoalError, and keeps the old
+        layer, when the new obstacles would cover the goal.
+        """
+        data = np.asarray(data)
+        if data.shape != (geometry.ny, geometry.nx):
+            raise MapError(f'obstacle grid data has shape {data.shape}, expected '
+                           f'{(geometry.ny, geometry.nx)}')
+        previous = self._dynamic
+        self._dynamic = (data.copy(), geometry)
+        if self.world is None:
+            return
+        old_mask = self.world.added_mask.copy()
+        self.world.set_dynamic(self._dynamic_mask(self.world.geometry))
+        try:
+            self.field.set_obstacles(self.world.occupied())
+        except GoalError:
+            self._dynamic = previous
+            self.world.set_dynamic(old_mask)
+            raise
+
+    def set_goal(self, x, y, yaw=None):
+        """Set the goal (yaw None: any heading); raises GoalError and keeps the old goal."""
+        if self.field is None:
+            raise GoalError('no map yet: a goal needs a map first')
+        self.field.set_target(x, y, yaw)
+        self.goal = (float(x), float(y), None if yaw is None else float(yaw))
+
+    def set_pose(self, x, y, yaw):
+        """Set the robot's present location to the neuron nearest to (x, y, yaw) [m, rad]."""
+        for name, value in (('x', x), ('y', y), ('yaw', yaw)):
+            if not math.isfinite(value):
+                raise ValueError(f'pose {name} must be finite, got {value!r}')
+        if self.field is None:
+            raise MapError('no map yet: cannot place the robot')
+        neuron = self.field.neuron_of(x, y, yaw)
+        if neuron is None:
+            raise ValueError(f'pose ({x:.3f}, {y:.3f}) is off the map')
+        self.present = neuron
+
+    def advance(self):
+        """Move the present location to the command location (lattice-exact motion)."""
+        nxt = self.field.next_location(self.present)
+        if nxt is not None:
+            self.present = nxt
+        return nxt
+
+    # ----------------------------------------------------------------------------- cycle
+    def cycle(self, updates=1):
+        """Run ``updates`` network updates and read out the command location and the plan."""
+        if self.field is None:
+            return PlanStatus(WAITING_FOR_MAP)
+        if self.goal is None:
+            return PlanStatus(WAITING_FOR_GOAL)
+        self.field.update(updates)
+        stats = {'ms_per_update': self.field.ms_per_update, 'iterations': self.field.iterations}
+        if self.present is None:
+            return PlanStatus(WAITING_FOR_POSE, **stats)
+        present = self.field.pose_of(self.present)
+        if self.field.at_target(self.present):
+            return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
+        neurons = self.field.rollout(self.present, self.horizon)
+        if len(neurons) < 2:
+            state = UNREACHABLE if self.field.settled else WAITING_FOR_ACTIVITY
+            return PlanStatus(state, present=present, plan=(present,), **stats)
+        plan = tuple(self.field.pose_of(n) for n in neurons)
+        return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)

@@ -1,0 +1,192 @@
+"""
+The headless closed loop shared by the CLI, the benchmarks, the figures and the tests.
+
+``tracking='none'``: the robot moves exactly to each command location (eqn 7), one lattice motion
+per step, after ``updates_per_step`` network updates. While no neighbour has positive activity yet
+(the activity front has not reached the robot) the robot waits; once the network has settled with
+still no activity around the robot, the target is reported unreachable.
+
+``tracking='neural'|'conventional'``: see :func:`_run_tracking`; the planner's rollout is the
+controller's desired path, the controller drives the car model, and the car's pose is the
+planner's present location (paper section 1, last paragraph).
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
+from neurodyn_nav.core.world import load_map, World
+
+
+@dataclass
+class RunOptions:
+    """Options of a headless run."""
+
+    tracking: str = 'none'       # none | neural | conventional
+    updates_per_step: int = 1    # network updates per command step
+    max_steps: int = 5000        # command steps before giving up
+    max_updates: int = 0         # network updates before giving up (0: 20 * (nx + ny) + steps)
+    horizon: int = 12            # rollout length handed to the controller [steps]
+    control_dt: float = 0.05     # controller and car integration step [s]
+    cycle_updates: int = 1       # network updates per planner cycle (closed loop)
+    cycle_period: float = 0.25   # planner cycle [s] (closed loop)
+
+    def validate(self):
+        """Raise ValueError naming the first option out of range."""
+        if self.tracking not in ('none', 'neural', 'conventional'):
+            raise ValueError(f'tracking must be none, neural or conventional, got '
+                             f'{self.tracking!r}')
+        for name in ('updates_per_step', 'max_steps', 'horizon', 'cycle_updates'):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f'{name} must be an integer >= 1, got {value!r}')
+        if not isinstance(self.max_updates, int) or self.max_updates < 0:
+            raise ValueError(f'max_updates must be an integer >= 0, got {self.max_updates!r}')
+        for name in ('control_dt', 'cycle_period'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be > 0, got {value!r}')
+        return self
+
+
+class Simulation:
+    """World + field for one scenario, with its events (shared by every tracking mode)."""
+
+    def __init__(self, scenario, field_params=None):
+        """Load the scenario's map and set start and goal; raise ValueError on bad input."""
+        self.scenario = scenario
+        params = field_params or FieldParams()
+        params = FieldParams(**{**params.__dict__, 'n_theta': scenario.headings})
+        self.world = World(load_map(scenario.map_path), robot_radius=scenario.robot_radius)
+        self.field = NeuralField(self.world.geometry, params, obstacles=self.world.occupied())
+        start = scenario.start
+        if not self.world.geometry.cell_of(start.x, start.y):
+            raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is off the map')
+        if not self.world.is_free(start.x, start.y):
+            raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is inside an '
+                            'obstacle (after inflation by robot_radius)')
+        goal = scenario.goal
+        try:
+            self.field.set_target(goal.x, goal.y, goal.yaw)
+        except GoalError as error:
+            raise GoalError(f'{scenario.path}: {error}') from None
+        self.goal = goal
+        self._pending = list(scenario.events)
+        self.fired = []
+
+    def fire_events(self, x, y, steps):
+        """Apply every pending event whose trigger the robot at (x, y) meets; return them."""
+        fired = []
+        for event in list(self._pending):
+            if not event.when.fires(x, y, steps):
+                continue
+            self._pending.remove(event)
+            note = {'step': steps, 'at': [round(x, 3), round(y, 3)]}
+            for box in event.add_obstacles:
+                self.world.add_box(box)
+            for box in event.remove_obstacles:
+                self.world.remove_box(box)
+            try:
+                self.field.set_obstacles(self.world.occupied())
+            except GoalError as error:
+                for box in event.add_obstacles:  # keep the target reachable: undo the event
+                    self.world.remove_box(box)
+                note['error'] = str(error)
+            if event.goal is not None:
+                try:
+                    self.field.set_target(event.goal.x, event.goal.y, event.goal.yaw)
+                    self.goal = event.goal
+                except GoalError as error:
+                    note['error'] = str(error)
+            note['add_obstacles'] = [list(b) for b in event.add_obstacles]
+            note['remove_obstacles'] = [list(b) for b in event.remove_obstacles]
+            if event.goal is not None:
+                note['goal'] = [event.goal.x, event.goal.y, event.goal.yaw]
+            fired.append(note)
+            self.fired.append(note)
+        return fired
+
+    def in_obstacle(self, x, y):
+        """Return True when (x, y) [m] is in an obstacle cell (not inflated) or off the map."""
+        cell = self.world.geometry.cell_of(x, y)
+        return cell is None or bool(self.world.raw_mask()[cell[1], cell[0]])
+
+
+def run(scenario, *, field_params=None, options=None, tracking_params=None, car_params=None):
+    """Run a scenario headless; return the result mapping (see docs/runner.md)."""
+    options = (options or RunOptions()).validate()
+    wall_start = time.perf_counter()
+    sim = Simulation(scenario, field_params)
+    if options.tracking == 'none':
+        result = _run_lattice(sim, options)
+    else:
+        result = _run_tracking(sim, options, tracking_params, car_params)
+    field = sim.field
+    result.update({
+        'scenario': scenario.name,
+        'tracking': options.tracking,
+        'start': [scenario.start.x, scenario.start.y, scenario.start.yaw],
+        'goal': [sim.goal.x, sim.goal.y, sim.goal.yaw],
+        'events': sim.fired,
+        'wall_time_s': round(time.perf_counter() - wall_start, 4),
+        'planner': {'iterations': field.iterations,
+                    'ms_per_update': round(field.ms_per_update, 4),
+                    'neurons': int(field.shape[0] * field.shape[1] * field.shape[2]),
+                    'log_domain': field.params.log_domain},
+    })
+    result['_sim'] = sim
+    return result
+
+
+def _max_updates(sim, options):
+    g = sim.world.geometry
+    steps = options.max_steps * options.updates_per_step
+    return options.max_updates or (20 * (g.nx + g.ny) + steps)
+
+
+def _path_length(poses):
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(poses, poses[1:]))
+
+
+def _run_lattice(sim, options):
+    field = sim.field
+    start = sim.scenario.start
+    present = field.neuron_of(start.x, start.y, start.yaw)
+    poses = [field.pose_of(present)]
+    neurons = [present]
+    collided = reached = unreachable = False
+    steps = waits = 0
+    limit = _max_updates(sim, options)
+    scenario_limit = sim.scenario.max_steps or options.max_steps
+    while steps < scenario_limit and field.iterations < limit:
+        x, y, _ = poses[-1]
+        sim.fire_events(x, y, steps)
+        if field.at_target(present):
+            reached = True
+            break
+        field.update(options.updates_per_step)
+        nxt = field.next_location(present)
+        if nxt is None:
+            waits += 1
+            if field.settled:
+                unreachable = True
+                break
+            continue
+        present = nxt
+        neurons.append(present)
+        poses.append(field.pose_of(present))
+        steps += 1
+        collided |= sim.in_obstacle(poses[-1][0], poses[-1][1])
+    reached = reached or field.at_target(present)
+    return {
+        'reached': reached, 'collided': collided, 'unreachable': unreachable,
+        'path': [[round(v, 6) for v in pose] for pose in poses],
+        'neurons': [list(n) for n in neurons],
+        'steps': steps, 'waits': waits,
+        'path_length': round(_path_length(poses), 6),
+    }
+
+
+def _run_tracking(sim, options, tracking_params, car_params):
+    raise NotImplementedError('closed-loop tracking is not wired yet')

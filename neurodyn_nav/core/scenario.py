@@ -1,0 +1,187 @@
+"""
+Scenario files: a map, a start, a goal and events, as typed objects.
+
+The format (a contract other tools rely on; docs/scenarios.md)::
+
+    name: house-door-closed
+    map: house.yaml                       # map_server YAML, relative to this file
+    headings: 24                          # optional, default 24
+    robot_radius: 1.0                     # optional [m], obstacle inflation, default 0
+    start: {x: 5.0, y: 5.0, yaw: 1.5708}  # map frame: metres, radians (REP 103)
+    goal: {x: 40.0, y: 25.0, yaw: 0.0}    # yaw may be left out: any heading will do
+    max_steps: 2000                       # optional
+    events:                               # optional
+      - when: {near: {x: 15.0, y: 22.0}, within: 1.0}   # or {after_steps: 40}
+        add_obstacles: [[x0, y0, x1, y1]]              # boxes, metres, cells inclusive
+        remove_obstacles: [[x0, y0, x1, y1]]
+        goal: {x: 60.0, y: 10.0}
+"""
+
+from dataclasses import dataclass, field
+import math
+import pathlib
+
+import yaml
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message names the file, the field and the fault."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A pose in the map frame: x, y [m], yaw [rad] from +x CCW, or None for any heading."""
+
+    x: float
+    y: float
+    yaw: float = None
+
+
+@dataclass(frozen=True)
+class Trigger:
+    """When an event fires: near a point (within a radius [m]) or after a number of steps."""
+
+    near: tuple = None       # (x, y) [m]
+    within: float = 1.0      # [m]
+    after_steps: int = None  # command steps since the start
+
+    def fires(self, x, y, steps):
+        """Return True when the robot at (x, y) [m] after ``steps`` steps meets the trigger."""
+        if self.after_steps is not None:
+            return steps >= self.after_steps
+        return math.hypot(x - self.near[0], y - self.near[1]) <= self.within
+
+
+@dataclass(frozen=True)
+class Event:
+    """A change of the world: obstacles added and removed, a new goal."""
+
+    when: Trigger
+    add_obstacles: tuple = ()     # boxes (x0, y0, x1, y1) [m]
+    remove_obstacles: tuple = ()  # boxes (x0, y0, x1, y1) [m]
+    goal: Pose = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario file."""
+
+    name: str
+    path: pathlib.Path
+    map_path: pathlib.Path
+    start: Pose
+    goal: Pose
+    headings: int = 24
+    robot_radius: float = 0.0  # [m]
+    max_steps: int = None
+    events: tuple = field(default_factory=tuple)
+
+
+def _number(value, where):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f'{where}: must be a number, got {value!r}')
+    if not math.isfinite(value):
+        raise ScenarioError(f'{where}: must be finite, got {value!r}')
+    return float(value)
+
+
+def _mapping(value, where, allowed):
+    if not isinstance(value, dict):
+        raise ScenarioError(f'{where}: must be a mapping, got {value!r}')
+    unknown = sorted(set(value) - set(allowed))
+    if unknown:
+        raise ScenarioError(f'{where}: unknown field(s) {unknown}; allowed: {sorted(allowed)}')
+    return value
+
+
+def _pose(value, where, *, yaw_required=False):
+    value = _mapping(value, where, ('x', 'y', 'yaw'))
+    for key in ('x', 'y') + (('yaw',) if yaw_required else ()):
+        if key not in value:
+            raise ScenarioError(f'{where}: missing field {key!r}')
+    yaw = value.get('yaw')
+    return Pose(_number(value['x'], f'{where}.x'), _number(value['y'], f'{where}.y'),
+                None if yaw is None else _number(yaw, f'{where}.yaw'))
+
+
+def _boxes(value, where):
+    if not isinstance(value, list):
+        raise ScenarioError(f'{where}: must be a list of boxes [x0, y0, x1, y1], got {value!r}')
+    boxes = []
+    for i, box in enumerate(value):
+        if not (isinstance(box, list) and len(box) == 4):
+            raise ScenarioError(f'{where}[{i}]: a box is [x0, y0, x1, y1], got {box!r}')
+        boxes.append(tuple(_number(v, f'{where}[{i}]') for v in box))
+    return tuple(boxes)
+
+
+def _trigger(value, where):
+    value = _mapping(value, where, ('near', 'within', 'after_steps'))
+    if ('near' in value) == ('after_steps' in value):
+        raise ScenarioError(f'{where}: give exactly one of near (with within) or after_steps')
+    if 'after_steps' in value:
+        steps = value['after_steps']
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+            raise ScenarioError(f'{where}.after_steps: must be an integer >= 0, got {steps!r}')
+        return Trigger(after_steps=steps)
+    near = _pose(value['near'], f'{where}.near')
+    within = _number(value.get('within', 1.0), f'{where}.within')
+    if within <= 0.0:
+        raise ScenarioError(f'{where}.within: must be > 0, got {within}')
+    return Trigger(near=(near.x, near.y), within=within)
+
+
+def _event(value, where):
+    value = _mapping(value, where, ('when', 'add_obstacles', 'remove_obstacles', 'goal'))
+    if 'when' not in value:
+        raise ScenarioError(f"{where}: missing field 'when'")
+    if not any(key in value for key in ('add_obstacles', 'remove_obstacles', 'goal')):
+        raise ScenarioError(f'{where}: an event needs add_obstacles, remove_obstacles or goal')
+    return Event(when=_trigger(value['when'], f'{where}.when'),
+                 add_obstacles=_boxes(value.get('add_obstacles', []), f'{where}.add_obstacles'),
+                 remove_obstacles=_boxes(value.get('remove_obstacles', []),
+                                         f'{where}.remove_obstacles'),
+                 goal=_pose(value['goal'], f'{where}.goal') if 'goal' in value else None)
+
+
+def load_scenario(path):
+    """Parse a scenario file; raise ScenarioError naming the file, the field and the fault."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ScenarioError(f'{path}: scenario file not found')
+    try:
+        spec = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ScenarioError(f'{path}: not valid YAML: {error}') from None
+    allowed = ('name', 'map', 'headings', 'robot_radius', 'start', 'goal', 'max_steps', 'events')
+    try:
+        spec = _mapping(spec, 'scenario', allowed)
+        for key in ('map', 'start', 'goal'):
+            if key not in spec:
+                raise ScenarioError(f'missing field {key!r}')
+        if not isinstance(spec['map'], str) or not spec['map']:
+            raise ScenarioError(f"map: must be a path to a map_server YAML, got {spec['map']!r}")
+        map_path = (path.parent / spec['map']).resolve()
+        if not map_path.is_file():
+            raise ScenarioError(f'map: file {map_path} not found')
+        headings = spec.get('headings', 24)
+        if isinstance(headings, bool) or not isinstance(headings, int) or not 4 <= headings <= 360:
+            raise ScenarioError(f'headings: must be an integer in [4, 360], got {headings!r}')
+        radius = _number(spec.get('robot_radius', 0.0), 'robot_radius')
+        if radius < 0.0:
+            raise ScenarioError(f'robot_radius: must be >= 0, got {radius}')
+        max_steps = spec.get('max_steps')
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                                      or max_steps < 1):
+            raise ScenarioError(f'max_steps: must be an integer >= 1, got {max_steps!r}')
+        events = spec.get('events', []) or []
+        if not isinstance(events, list):
+            raise ScenarioError(f'events: must be a list, got {events!r}')
+        return Scenario(
+            name=str(spec.get('name', path.stem)), path=path, map_path=map_path,
+            start=_pose(spec['start'], 'start', yaw_required=True),
+            goal=_pose(spec['goal'], 'goal'), headings=headings, robot_radius=radius,
+            max_steps=max_steps,
+            events=tuple(_event(e, f'events[{i}]') for i, e in enumerate(events)))
+    except ScenarioError as error:
+        raise ScenarioError(f'{path}: {error}') from None
