@@ -2,8 +2,8 @@
 
 import math
 
-from neurodyn_nav.core.robot import CarParams, CarState, K_MAX_DEFAULT, step, wrap_angle, \
-    yaw_rate
+from neurodyn_nav.core.robot import CarParams, CarState, CURVATURE_MARGIN, K_MAX_DEFAULT, step, \
+    wrap_angle, yaw_rate
 import numpy as np
 import pytest
 
@@ -26,14 +26,14 @@ def _rk4(state, u1, u2, duration, params, n):
     return z
 
 
-def test_default_steering_limit_is_one_heading_bin_per_cell():
+def test_default_steering_limit_is_a_margin_over_the_lattice():
     car = CarParams()
-    assert car.phi_max == pytest.approx(math.atan(2.0 * math.pi / 24.0))
-    assert car.k_max == pytest.approx(K_MAX_DEFAULT)
-    assert car.min_turn_radius == pytest.approx(24.0 / (2.0 * math.pi))
+    assert car.phi_max == pytest.approx(math.atan(CURVATURE_MARGIN * 2.0 * math.pi / 24.0))
+    assert car.k_max == pytest.approx(CURVATURE_MARGIN * K_MAX_DEFAULT)
+    assert car.min_turn_radius == pytest.approx(24.0 / (2.0 * math.pi) / CURVATURE_MARGIN)
     long_car = CarParams(wheelbase=2.0)
-    assert long_car.phi_max == pytest.approx(math.atan(2.0 * K_MAX_DEFAULT))
-    assert long_car.k_max == pytest.approx(K_MAX_DEFAULT)
+    assert long_car.phi_max == pytest.approx(math.atan(2.0 * CURVATURE_MARGIN * K_MAX_DEFAULT))
+    assert long_car.k_max == pytest.approx(CURVATURE_MARGIN * K_MAX_DEFAULT)
     assert CarParams(phi_max=0.5).phi_max == 0.5
 
 

@@ -39,8 +39,15 @@ class Planner:
     """World, field, goal and present location; :meth:`cycle` runs the network and reads it out."""
 
     def __init__(self, field_params=None, *, robot_radius=0.0, unknown_is_obstacle=True,
-                 horizon=12):
-        """Create an empty planner (no map yet); ``robot_radius`` [m], ``horizon`` [steps]."""
+                 horizon=12, goal_tolerance=0.0, goal_yaw_tolerance=math.pi / 4):
+        """
+        Create an empty planner (no map yet).
+
+        ``robot_radius`` [m] inflates obstacles; ``horizon`` [steps] is the rollout length.
+        ``goal_tolerance`` [m] > 0 also counts a tracked pose (:meth:`track_pose`) within that
+        distance of the goal, and within ``goal_yaw_tolerance`` [rad] of its heading when the
+        goal has one, as reached; 0 keeps the lattice rule (present neuron = target neuron).
+        """
         self.field_params = (field_params or FieldParams()).validate()
         if not (math.isfinite(robot_radius) and robot_radius >= 0.0):
             raise ValueError(f'robot_radius must be >= 0, got {robot_radius!r}')
@@ -49,6 +56,11 @@ class Planner:
         self.robot_radius = float(robot_radius)
         self.unknown_is_obstacle = bool(unknown_is_obstacle)
         self.horizon = horizon
+        if not (math.isfinite(goal_tolerance) and goal_tolerance >= 0.0):
+            raise ValueError(f'goal_tolerance must be >= 0, got {goal_tolerance!r}')
+        self.goal_tolerance = float(goal_tolerance)
+        self.goal_yaw_tolerance = float(goal_yaw_tolerance)
+        self._pose = None       # last tracked pose (x, y, yaw)
         self.world = None
         self.field = None
         self.goal = None        # (x, y, yaw or None)
@@ -133,6 +145,63 @@ class Planner:
             raise ValueError(f'pose ({x:.3f}, {y:.3f}) is off the map')
         self.present = neuron
 
+    def track_pose(self, x, y, yaw, *, reach=1.0, resync=1.5, resync_heading=math.pi / 4):
+        """
+        Follow the robot's pose along the lattice: the closed loop's present location.
+
+        The paper's rule: once the robot reaches its command location, that location becomes
+        the new present location. The present neuron (with its lattice heading) therefore
+        advances along the ascent while the robot has reached the next command location (within
+        ``reach`` cells, or past it along the motion); only when the robot is more than
+        ``resync`` cells or ``resync_heading`` [rad] away from the present neuron is the present
+        location re-synchronised to the neuron nearest to the pose. Rounding the pose every
+        cycle instead would lose the lattice heading of a turn whose end point lies in the same
+        row of cells, and the robot would never turn.
+        """
+        for name, value in (('x', x), ('y', y), ('yaw', yaw)):
+            if not math.isfinite(value):
+                raise ValueError(f'pose {name} must be finite, got {value!r}')
+        if self.field is None:
+            raise MapError('no map yet: cannot place the robot')
+        nearest = self.field.neuron_of(x, y, yaw)
+        if nearest is None:
+            raise ValueError(f'pose ({x:.3f}, {y:.3f}) is off the map')
+        self._pose = (float(x), float(y), float(yaw))
+        if self.present is None:
+            self.present = nearest
+            return self.present
+        res = self.field.geometry.resolution
+        for _ in range(8):
+            if self.field.at_target(self.present):
+                break
+            nxt = self.field.next_location(self.present)
+            if nxt is None:
+                break
+            px, py, _ = self.field.pose_of(self.present)
+            qx, qy, _ = self.field.pose_of(nxt)
+            seg = (qx - px) ** 2 + (qy - py) ** 2
+            along = (x - px) * (qx - px) + (y - py) * (qy - py)
+            if math.hypot(x - qx, y - qy) <= reach * res or along >= seg:
+                self.present = nxt
+            else:
+                break
+        px, py, pyaw = self.field.pose_of(self.present)
+        heading_off = abs(math.remainder(yaw - pyaw, 2.0 * math.pi))
+        if math.hypot(x - px, y - py) > resync * res or heading_off > resync_heading:
+            self.present = nearest
+        return self.present
+
+    def pose_at_goal(self):
+        """Return True when the last tracked pose is within the goal tolerances."""
+        if self.goal is None or self._pose is None or self.goal_tolerance <= 0.0:
+            return False
+        gx, gy, gyaw = self.goal
+        x, y, yaw = self._pose
+        if math.hypot(x - gx, y - gy) > self.goal_tolerance:
+            return False
+        return gyaw is None or abs(math.remainder(yaw - gyaw, 2 * math.pi)) <= \
+            self.goal_yaw_tolerance
+
     def advance(self):
         """Move the present location to the command location (lattice-exact motion)."""
         nxt = self.field.next_location(self.present)
@@ -152,7 +221,7 @@ class Planner:
         if self.present is None:
             return PlanStatus(WAITING_FOR_POSE, **stats)
         present = self.field.pose_of(self.present)
-        if self.field.at_target(self.present):
+        if self.field.at_target(self.present) or self.pose_at_goal():
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
         neurons = self.field.rollout(self.present, self.horizon)
         if len(neurons) < 2:

@@ -29,6 +29,11 @@ from typing import Optional
 import numpy as np
 
 K_MAX_DEFAULT = (2.0 * math.pi / 24.0) / 1.0  # [1/m] one 15 deg heading bin per 1 m cell
+#: The car turns this many times tighter than the planner's lattice (docs/planner.md, decision
+#: 'car steering margin'): lattice end points are rounded to cell centres, so the corners of a
+#: planned path are sharper than the lattice's arcs; with the lattice's own K_max the car cannot
+#: follow them and the closed loop stalls at cusps near the goal.
+CURVATURE_MARGIN = 2.6
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _MAX_PANEL_TURN = 0.2  # [rad] heading change per quadrature panel while the steering ramps
@@ -39,13 +44,15 @@ class CarParams:
     """
     Geometry and limits of the car-like robot.
 
-    ``phi_max`` defaults to ``atan(wheelbase * K_MAX_DEFAULT)``: the tightest curvature is one
-    15 degree heading bin per 1 m cell, the planner's lattice. Pass a value to override.
+    ``phi_max`` defaults to ``atan(wheelbase * CURVATURE_MARGIN * K_MAX_DEFAULT)`` (0.60 rad for
+    l = 1 m): ``CURVATURE_MARGIN`` times the planner lattice's curvature of one 15 degree heading
+    bin per 1 m cell. Pass a value to override (``atan(wheelbase * K_MAX_DEFAULT)`` is the
+    lattice's own limit).
     """
 
     wheelbase: float = 1.0  # [m] l
     v_max: float = 1.0  # [m/s]
-    phi_max: Optional[float] = None  # [rad] None -> atan(wheelbase * K_MAX_DEFAULT)
+    phi_max: Optional[float] = None  # [rad] None -> atan(l * CURVATURE_MARGIN * K_MAX_DEFAULT)
     phi_rate_max: float = 2.0  # [rad/s]
 
     def __post_init__(self):
@@ -54,7 +61,7 @@ class CarParams:
         if not (self.v_max > 0.0 and math.isfinite(self.v_max)):
             raise ValueError(f'v_max must be positive and finite, got {self.v_max}')
         if self.phi_max is None:
-            self.phi_max = math.atan(self.wheelbase * K_MAX_DEFAULT)
+            self.phi_max = math.atan(self.wheelbase * CURVATURE_MARGIN * K_MAX_DEFAULT)
         if not 0.0 < self.phi_max < 0.5 * math.pi:
             raise ValueError(f'phi_max must lie in (0, pi/2) rad, got {self.phi_max}')
         if not self.phi_rate_max > 0.0:

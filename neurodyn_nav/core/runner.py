@@ -15,8 +15,13 @@ from dataclasses import dataclass
 import math
 import time
 
-from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
-from neurodyn_nav.core.world import load_map, World
+from neurodyn_nav.core import planner as plan_states
+from neurodyn_nav.core.field import FieldParams, GoalError
+from neurodyn_nav.core.planner import Planner
+from neurodyn_nav.core.robot import CarParams, CarState, step
+from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
+from neurodyn_nav.core.world import load_map
+import numpy as np
 
 
 @dataclass
@@ -28,9 +33,11 @@ class RunOptions:
     max_steps: int = 5000        # command steps before giving up
     max_updates: int = 0         # network updates before giving up (0: 20 * (nx + ny) + steps)
     horizon: int = 12            # rollout length handed to the controller [steps]
-    control_dt: float = 0.05     # controller and car integration step [s]
+    control_dt: float = 0.01     # controller and car integration step [s]
     cycle_updates: int = 1       # network updates per planner cycle (closed loop)
     cycle_period: float = 0.25   # planner cycle [s] (closed loop)
+    max_time: float = 0.0        # simulated time limit [s] (closed loop; 0: from max_updates)
+    goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal has reached
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -43,6 +50,8 @@ class RunOptions:
                 raise ValueError(f'{name} must be an integer >= 1, got {value!r}')
         if not isinstance(self.max_updates, int) or self.max_updates < 0:
             raise ValueError(f'max_updates must be an integer >= 0, got {self.max_updates!r}')
+        if not (math.isfinite(self.max_time) and self.max_time >= 0.0):
+            raise ValueError(f'max_time must be >= 0, got {self.max_time!r}')
         for name in ('control_dt', 'cycle_period'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -51,15 +60,17 @@ class RunOptions:
 
 
 class Simulation:
-    """World + field for one scenario, with its events (shared by every tracking mode)."""
+    """A scenario's planner (world + field) and its pending events, shared by every mode."""
 
-    def __init__(self, scenario, field_params=None):
+    def __init__(self, scenario, field_params=None, *, horizon=12, goal_tolerance=0.0):
         """Load the scenario's map and set start and goal; raise ValueError on bad input."""
         self.scenario = scenario
         params = field_params or FieldParams()
         params = FieldParams(**{**params.__dict__, 'n_theta': scenario.headings})
-        self.world = World(load_map(scenario.map_path), robot_radius=scenario.robot_radius)
-        self.field = NeuralField(self.world.geometry, params, obstacles=self.world.occupied())
+        self.planner = Planner(params, robot_radius=scenario.robot_radius, horizon=horizon,
+                               goal_tolerance=goal_tolerance)
+        self.planner.set_map(load_map(scenario.map_path))
+        self.world, self.field = self.planner.world, self.planner.field
         start = scenario.start
         if not self.world.geometry.cell_of(start.x, start.y):
             raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is off the map')
@@ -68,7 +79,7 @@ class Simulation:
                             'obstacle (after inflation by robot_radius)')
         goal = scenario.goal
         try:
-            self.field.set_target(goal.x, goal.y, goal.yaw)
+            self.planner.set_goal(goal.x, goal.y, goal.yaw)
         except GoalError as error:
             raise GoalError(f'{scenario.path}: {error}') from None
         self.goal = goal
@@ -95,7 +106,7 @@ class Simulation:
                 note['error'] = str(error)
             if event.goal is not None:
                 try:
-                    self.field.set_target(event.goal.x, event.goal.y, event.goal.yaw)
+                    self.planner.set_goal(event.goal.x, event.goal.y, event.goal.yaw)
                     self.goal = event.goal
                 except GoalError as error:
                     note['error'] = str(error)
@@ -117,7 +128,8 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
     """Run a scenario headless; return the result mapping (see docs/runner.md)."""
     options = (options or RunOptions()).validate()
     wall_start = time.perf_counter()
-    sim = Simulation(scenario, field_params)
+    tolerance = options.goal_tolerance if options.tracking != 'none' else 0.0
+    sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance)
     if options.tracking == 'none':
         result = _run_lattice(sim, options)
     else:
@@ -189,4 +201,68 @@ def _run_lattice(sim, options):
 
 
 def _run_tracking(sim, options, tracking_params, car_params):
-    raise NotImplementedError('closed-loop tracking is not wired yet')
+    """Close the loop: planner cycles, the controller follows the rollout, the car moves.
+
+    Every ``cycle_period`` [s] of simulated time the planner's present location is set to the
+    car's pose (nearest neuron), the network runs ``cycle_updates`` updates and the rollout of
+    ``horizon`` steps becomes the controller's path. Between cycles the controller and the car
+    are integrated with ``control_dt``. The run ends when the car's neuron is the target, when
+    the target is unreachable, or after ``max_time`` simulated seconds.
+    """
+    car = car_params or CarParams()
+    params = tracking_params or TrackingParams()
+    params = TrackingParams(**{**params.__dict__, 'kind': options.tracking})
+    controller = TrackingController(params, car)
+    planner, field = sim.planner, sim.field
+    start = sim.scenario.start
+    state = CarState(start.x, start.y, start.yaw, 0.0)
+    poses, trajectory, commands, errors = [], [[0.0, state.x, state.y, state.yaw]], [], []
+    collided = reached = unreachable = False
+    t, next_cycle, travelled, cycles = 0.0, 0.0, 0.0, 0
+    limit = _max_updates(sim, options)
+    max_time = options.max_time or (limit * options.cycle_period / options.cycle_updates)
+    scenario_limit = sim.scenario.max_steps or options.max_steps
+    while t < max_time and field.iterations < limit and len(poses) <= scenario_limit:
+        if t >= next_cycle - 1e-9:
+            next_cycle += options.cycle_period
+            cycles += 1
+            sim.fire_events(state.x, state.y, max(0, len(poses) - 1))
+            planner.track_pose(state.x, state.y, state.yaw)
+            status = planner.cycle(options.cycle_updates)
+            if status.state == plan_states.REACHED:
+                reached = True
+                break
+            if status.state == plan_states.UNREACHABLE:
+                unreachable = True
+                break
+            if status.state == plan_states.PLANNING:
+                if not poses or poses[-1] != status.command:
+                    poses.append(status.command)
+                controller.set_path(np.asarray(status.plan, dtype=float))
+            else:
+                controller.set_path(np.zeros((0, 3)))
+        command = controller.command(state, options.control_dt)
+        previous = state
+        state = step(state, command.u1, command.u2, options.control_dt, car)
+        t += options.control_dt
+        travelled += math.hypot(state.x - previous.x, state.y - previous.y)
+        trajectory.append([round(t, 4), state.x, state.y, state.yaw])
+        commands.append([travelled, command.u1, command.u2_raw, command.u2])
+        errors.append([t, command.u1, command.u2_raw, command.lateral_error])
+        collided |= sim.in_obstacle(state.x, state.y)
+    if poses:
+        poses.insert(0, field.pose_of(field.neuron_of(start.x, start.y, start.yaw)))
+    metrics = {}
+    if errors:
+        e = np.asarray(errors)
+        metrics = tracking_metrics(e[:, 0], e[:, 1], e[:, 2], e[:, 3])
+    return {
+        'reached': reached, 'collided': collided, 'unreachable': unreachable,
+        'path': [[round(v, 6) for v in pose] for pose in poses],
+        'steps': max(0, len(poses) - 1), 'cycles': cycles, 'time_s': round(t, 4),
+        'path_length': round(travelled, 6),
+        'command_path_length': round(_path_length(poses), 6),
+        'trajectory': [[round(v, 5) for v in row] for row in trajectory],
+        'commands': [[round(v, 6) for v in row[:3]] for row in commands],
+        'tracking_metrics': {k: round(v, 6) for k, v in metrics.items()},
+    }
