@@ -29,7 +29,7 @@ class RunOptions:
     """Options of a headless run."""
 
     tracking: str = 'none'       # none | neural | conventional
-    updates_per_step: int = 1    # network updates per command step
+    updates_per_step: int = 4    # network updates per command step (as the closed loop at 1 m/s)
     max_steps: int = 5000        # command steps before giving up
     max_updates: int = 0         # network updates before giving up (0: 20 * (nx + ny) + steps)
     horizon: int = 12            # rollout length handed to the controller [steps]
@@ -201,7 +201,8 @@ def _run_lattice(sim, options):
 
 
 def _run_tracking(sim, options, tracking_params, car_params):
-    """Close the loop: planner cycles, the controller follows the rollout, the car moves.
+    """
+    Close the loop: planner cycles, the controller follows the rollout, the car moves.
 
     Every ``cycle_period`` [s] of simulated time the planner's present location is set to the
     car's pose (nearest neuron), the network runs ``cycle_updates`` updates and the rollout of
