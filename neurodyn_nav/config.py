@@ -12,7 +12,9 @@ from dataclasses import dataclass, field as dc_field, fields
 import pathlib
 
 from neurodyn_nav.core.field import FieldParams
+from neurodyn_nav.core.robot import CarParams
 from neurodyn_nav.core.runner import RunOptions
+from neurodyn_nav.core.tracking import TrackingParams
 import yaml
 
 #: ROS parameter name -> FieldParams attribute (the ROS name says what it is to a user).
@@ -20,15 +22,20 @@ FIELD_NAMES = {'headings': 'n_theta', 'A': 'A', 'mu': 'mu', 'r0': 'r0', 'E': 'E'
                'step_cells': 'step_cells', 'heading_scale': 'heading_scale',
                'log_domain': 'log_domain', 'settle_tol': 'settle_tol', 'skip_tol': 'skip_tol'}
 
-#: Parameters of the nodes that the headless runner does not use.
+#: Parameters of the nodes that the headless runner does not use (what the nodes declare
+#: besides FIELD_NAMES, the TrackingParams fields and the CarParams fields; kept in sync with
+#: neurodyn_nav/ros/*_node.py by test/test_ros_static.py).
 NODE_ONLY = {
     'neural_field_planner': {'update_rate', 'updates_per_cycle', 'horizon', 'robot_radius',
                              'unknown_is_obstacle', 'goal_heading', 'frame_id', 'odom_timeout',
-                             'goal_tolerance', 'publish_activity_every', 'use_sim_time'},
-    'tracking_controller': {'rate', 'odom_timeout', 'plan_timeout', 'use_sim_time'},
+                             'goal_tolerance', 'goal_yaw_tolerance', 'publish_activity_every',
+                             'status_period', 'use_sim_time'},
+    'tracking_controller': {'rate', 'frame_id', 'odom_timeout', 'plan_timeout', 'use_sim_time'},
     'robot_simulator': {'rate', 'cmd_vel_timeout', 'frame_id', 'child_frame_id',
-                        'start_x', 'start_y', 'start_yaw', 'use_sim_time'},
-    'scenario_driver': {'scenario_file', 'timeout', 'goal_tolerance', 'use_sim_time'},
+                        'start_x', 'start_y', 'start_yaw', 'stop_on_collision', 'use_sim_time'},
+    'scenario_driver': {'scenario_file', 'timeout', 'goal_tolerance', 'goal_yaw_tolerance',
+                        'start_tolerance', 'resend_period', 'start_delay', 'frame_id',
+                        'use_sim_time'},
 }
 
 
@@ -79,6 +86,27 @@ def load_params(path=None):
         elif name not in NODE_ONLY['neural_field_planner']:
             raise ValueError(f'{path}: neural_field_planner: unknown parameter {name!r}')
     params.field = FieldParams.from_dict(values, source=f'{path}: neural_field_planner')
+    tracking_names = {f.name for f in fields(TrackingParams)}
+    car_names = {f.name for f in fields(CarParams)}
+    controller = _section(spec, 'tracking_controller', path)
+    gains, car = {}, {}
+    for name, value in controller.items():
+        if name in tracking_names:
+            gains[name] = value
+        elif name in car_names:
+            car[name] = value
+        elif name not in NODE_ONLY['tracking_controller']:
+            raise ValueError(f'{path}: tracking_controller: unknown parameter {name!r}')
+    for name, value in _section(spec, 'robot_simulator', path).items():
+        if name in car_names:
+            car.setdefault(name, value)
+        elif name not in NODE_ONLY['robot_simulator']:
+            raise ValueError(f'{path}: robot_simulator: unknown parameter {name!r}')
+    try:
+        params.tracking = TrackingParams(**gains)
+        params.car = CarParams(**car)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f'{path}: {error}') from None
     runner = _section(spec, 'headless_runner', path)
     option_names = {f.name for f in fields(RunOptions)}
     for name, value in runner.items():

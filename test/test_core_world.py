@@ -112,3 +112,11 @@ def test_world_layers_boxes_inflation_and_resample():
     coarse = GridGeometry(2, 2, 0.5, 0.0, 0.0)
     data = np.arange(16).reshape(4, 4)
     assert resample(data, fine, coarse).tolist() == [[5, 7], [13, 15]]
+
+
+def test_planner_handles_a_real_nav2_map():
+    from neurodyn_nav.bench import bench_nav2_map
+    figures = bench_nav2_map(SHARED_MAPS / 'tb3_sandbox.yaml')
+    print(f'tb3_sandbox: {figures}')
+    assert figures['neurons'] == 384 * 384 * 24
+    assert figures['reached_goal'] and figures['hops'] > 50

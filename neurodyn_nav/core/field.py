@@ -274,6 +274,10 @@ class NeuralField:
         self.last_new_positive = int(np.count_nonzero((new > 0) & ~(old > 0)))
         old[...] = new
 
+    def touch(self):
+        """Mark every neuron for recomputation: the next update costs a full sweep."""
+        self._mark_dirty(0, self.geometry.ny, 0, self.geometry.nx)
+
     def _mark_dirty(self, y0, y1, x0, x1):
         """Mark cells [y0:y1, x0:x1] (all headings) as changed: the next update recomputes them."""
         if self._dirty is None:
