@@ -28,11 +28,11 @@ build: venv
 
 demo: build
 	mkdir -p $(OUT)
-	$(ACTIVATE) && neurodyn-nav demo --out $(OUT)
+	$(ACTIVATE) && python -m neurodyn_nav demo --out $(OUT)
 
 demo-headless: build
 	mkdir -p $(OUT)
-	$(ACTIVATE) && neurodyn-nav run install/neurodyn_nav/share/neurodyn_nav/config/scenarios/house_door_closed.yaml \
+	$(ACTIVATE) && python -m neurodyn_nav run install/neurodyn_nav/share/neurodyn_nav/config/scenarios/house_door_closed.yaml \
 	  --json $(OUT)/house_door_closed.json --plot $(OUT)/house_door_closed.png
 
 test: build
@@ -41,11 +41,11 @@ test: build
 	  source $(VENV)/bin/activate && colcon test-result --verbose || rc=1; exit $$rc
 
 bench: build
-	$(ACTIVATE) && neurodyn-nav bench
+	$(ACTIVATE) && python -m neurodyn_nav bench
 
 figures: build
 	mkdir -p docs/figures
-	$(ACTIVATE) && neurodyn-nav figures --out docs/figures
+	$(ACTIVATE) && python -m neurodyn_nav figures --out docs/figures
 
 clean:
 	rm -rf build install log $(OUT)

@@ -1,0 +1,98 @@
+# neurodyn_nav parameters, keyed by node name (ros2 run ... --ros-args --params-file THIS).
+# Defaults are the paper's (sections 4.1-4.3); every name, range and unit is in docs/ros.md.
+# The headless runner (neurodyn-nav run --params THIS) reads the same file: the model constants
+# of neural_field_planner, the gains of tracking_controller and the car of robot_simulator.
+# Floats are written with a decimal point: ROS parameters are typed.
+
+neural_field_planner:
+  ros__parameters:
+    # the network, eqn (6) (read-only: the network is built with them)
+    headings: 24              # heading bins (24: 15 deg each)
+    A: 10.0                   # passive decay rate
+    mu: 1.0                   # lateral weight scale, w = mu / d
+    r0: 2.0                   # connection radius [cells]
+    E: 100.0                  # external input: +E at the target, -E at obstacles
+    dt: 1.0                   # model time per network update (1: one hop per update)
+    step_cells: 1.0           # arc length of one lattice motion [cells]
+    heading_scale: 1.0        # length of one heading bin in state space [cells]
+    log_domain: true          # ln(activity): no underflow far from the target
+    settle_tol: 1.0e-6        # largest change of ln(activity) that counts as settled
+    skip_tol: 1.0e-12         # smaller changes do not wake the neighbours
+    # the world (read-only)
+    robot_radius: 1.0         # [m] obstacle inflation (the scenarios' house value; the car
+                              # overshoots a 45 deg corner of the lattice path by about 1 m)
+    unknown_is_obstacle: true
+    frame_id: map
+    # the node
+    update_rate: 20.0         # [Hz] planner cycles (read-only)
+    updates_per_cycle: 1      # network updates per cycle
+    horizon: 12               # [lattice steps] rollout published on plan
+    goal_heading: true        # the goal's orientation counts (a zero quaternion: any heading)
+    goal_tolerance: 0.75      # [m] the robot this close to the goal has reached it
+    goal_yaw_tolerance: 0.7853981633974483  # [rad] and this close to its heading, if any
+    odom_timeout: 0.5         # [s] older odometry: empty plan
+    publish_activity_every: 10  # [cycles] activity landscape for RViz (0: never)
+    status_period: 1.0        # [s] planner_status at least this often, and on every change
+
+tracking_controller:
+  ros__parameters:
+    # eqns (8)-(19), section 4.2 (read-only)
+    kind: neural              # neural (eqns 8, 14-19) | conventional (eqns 8-13)
+    a1: -5.0                  # [1/m^3]
+    a2: -9.0                  # [1/m^2]
+    a3: -5.0                  # [1/m]
+    A1: 10.0                  # [1/s] decay of v1
+    k1: 0.5                   # [1/s] (used by the literal and input_scaled readings)
+    A2: 10.0                  # [1/s] decay of v2
+    k2: 0.5                   # [1/s]
+    v_d: 1.0                  # [m/s] desired linear velocity
+    gain_reading: unit_dc     # unit_dc | literal | input_scaled (docs/tracking.md)
+    beta1_reading: derived    # derived | literal
+    goal_tolerance: 0.5       # [m] largest |e1| at which the end of the plan counts as reached
+    end_margin: 0.05          # [m]
+    cusp_margin: 0.05         # [m]
+    allow_reverse: true
+    search_ahead: 3.0         # [m]
+    search_behind: 1.0        # [m]
+    cos_min: 0.1
+    heading_guard: true
+    steer_taper: 10.0         # [1/s]
+    replan_blend: 1.0         # [m]
+    # the car: the same values as robot_simulator's (read-only)
+    wheelbase: 1.0            # [m] l
+    v_max: 1.0                # [m/s]
+    phi_max: 0.5976404123945914   # [rad] atan(2.6 l 2 pi / 24): 2.6 x the lattice's turn
+    phi_rate_max: 2.0         # [rad/s]
+    # the node
+    rate: 50.0                # [Hz] (read-only)
+    frame_id: map
+    odom_timeout: 0.5         # [s] older odometry: zero Twist
+    plan_timeout: 1.0         # [s] older plan: zero Twist
+
+robot_simulator:
+  ros__parameters:
+    # the car (read-only)
+    wheelbase: 1.0            # [m]
+    v_max: 1.0                # [m/s]
+    phi_max: 0.5976404123945914   # [rad]
+    phi_rate_max: 2.0         # [rad/s]
+    # the node
+    rate: 100.0               # [Hz] integration and odometry (read-only)
+    cmd_vel_timeout: 0.5      # [s] older cmd_vel: the robot stops
+    frame_id: map
+    child_frame_id: base_link
+    start_x: 0.0              # [m] pose before the first initialpose
+    start_y: 0.0              # [m]
+    start_yaw: 0.0            # [rad]
+    stop_on_collision: true
+
+scenario_driver:
+  ros__parameters:
+    scenario_file: ''         # or the first command-line argument
+    timeout: 600.0            # [s]
+    goal_tolerance: 1.0       # [m]
+    goal_yaw_tolerance: 0.7853981633974483  # [rad]
+    start_tolerance: 0.5      # [m]
+    resend_period: 1.0        # [s] initialpose / goal again while not taken
+    start_delay: 1.0          # [s] before placing the robot (discovery)
+    frame_id: map

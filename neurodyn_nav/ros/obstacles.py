@@ -1,0 +1,217 @@
+"""
+``obstacles``: add and remove boxes in the dynamic obstacle layer from the shell.
+
+::
+
+    ros2 run neurodyn_nav obstacles add X0 Y0 X1 Y1 [X0 Y0 X1 Y1 ...]
+    ros2 run neurodyn_nav obstacles remove X0 Y0 X1 Y1 [...]
+    ros2 run neurodyn_nav obstacles clear
+
+A box is ``[x0, y0, x1, y1]`` in metres (map frame); it covers every cell that contains a point
+of it. The helper takes the present layer (the newest ``obstacles`` message, else an empty layer
+on the ``map``'s grid), changes it and publishes the whole layer on ``obstacles``
+(transient-local, stamped now, so the nodes take it as the newest), waits until every
+subscriber has it and exits; ``--hold S`` keeps it published S more seconds (``inf``: until
+Ctrl-C) for subscribers that start later. ``remove`` changes the dynamic layer only: cells of the
+static map stay obstacles.
+"""
+
+import argparse
+import math
+import signal
+import sys
+import time
+
+from nav_msgs.msg import OccupancyGrid
+from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resample, World
+from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.convert import LATCHED
+import numpy as np
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+OCCUPIED = 100
+
+
+class ObstacleLayer:
+    """The dynamic obstacle layer on one grid: boxes added and removed (core World cells)."""
+
+    def __init__(self, geometry: GridGeometry, data=None) -> None:
+        """Start from ``data`` [iy, ix] (>= 50 occupied) in ``geometry``, or an empty layer."""
+        self.geometry = geometry
+        self._world = World(OccupancyMap(geometry, np.zeros((geometry.ny, geometry.nx))))
+        if data is not None:
+            self._world.set_dynamic(np.asarray(data) >= 50)
+
+    def add(self, box) -> int:
+        """Add box [x0, y0, x1, y1] [m]; return the number of cells it covers on the grid."""
+        return self._world.add_box(box)
+
+    def remove(self, box) -> int:
+        """Remove box [x0, y0, x1, y1] [m] from the layer; return the cells it covers."""
+        return self._world.remove_box(box)
+
+    def clear(self) -> None:
+        """Empty the layer."""
+        self._world.set_dynamic(np.zeros((self.geometry.ny, self.geometry.nx), dtype=bool))
+
+    @property
+    def occupied(self) -> int:
+        """Return the number of occupied cells."""
+        return int(self._world.added_mask.sum())
+
+    def data(self) -> np.ndarray:
+        """Return the layer as occupancy values [iy, ix]: 100 occupied, 0 free."""
+        return np.where(self._world.added_mask, OCCUPIED, 0).astype(np.int8)
+
+    def to_msg(self, *, frame_id: str, stamp) -> OccupancyGrid:
+        """Return the whole layer as an OccupancyGrid."""
+        return convert.grid_to_msg(self.data(), self.geometry, frame_id=frame_id, stamp=stamp)
+
+
+class ObstaclesHelper(Node):
+    """Listen for the present layer and the map, then publish the changed layer once."""
+
+    def __init__(self, **kwargs) -> None:
+        """Subscribe to ``obstacles`` and ``map`` (both transient-local)."""
+        super().__init__('obstacles_helper', **kwargs)
+        self.map_geometry = None
+        self.layer = None  # (data, geometry, stamp ns) of the newest obstacles message
+        self.publisher = self.create_publisher(OccupancyGrid, 'obstacles', LATCHED)
+        self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
+        self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
+
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            self.map_geometry = convert.grid_from_msg(msg)[1]
+        except MapError as error:
+            self.get_logger().warning(f'ignoring map: {error}')
+
+    def _on_obstacles(self, msg: OccupancyGrid) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.layer is not None and stamp < self.layer[2]:
+            return
+        try:
+            data, geometry = convert.grid_from_msg(msg)
+        except MapError as error:
+            self.get_logger().warning(f'ignoring obstacles: {error}')
+            return
+        self.layer = (data, geometry, stamp)
+
+    def other_publishers(self) -> int:
+        """Return how many other publishers ``obstacles`` has (whose layer we should read)."""
+        return max(0, self.count_publishers(self.publisher.topic_name) - 1)
+
+
+def _boxes(values, parser) -> list:
+    if not values or len(values) % 4:
+        parser.error('give boxes as X0 Y0 X1 Y1 (four numbers per box)')
+    try:
+        numbers = [float(v) for v in values]
+    except ValueError:
+        parser.error(f'box coordinates must be numbers, got {" ".join(values)}')
+    if not all(math.isfinite(v) for v in numbers):
+        parser.error('box coordinates must be finite')
+    return [numbers[i:i + 4] for i in range(0, len(numbers), 4)]
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser(
+        prog='obstacles', description='Add or remove boxes [m] in the dynamic obstacle layer.')
+    parser.add_argument('action', choices=('add', 'remove', 'clear'))
+    parser.add_argument('coordinates', nargs='*', metavar='X0 Y0 X1 Y1',
+                        help='one or more boxes, four numbers each [m]')
+    parser.add_argument('--wait', type=float, default=3.0, metavar='S',
+                        help='wait up to S seconds for the map and the present layer '
+                             '(default: %(default)s)')
+    parser.add_argument('--hold', type=float, default=0.0, metavar='S',
+                        help='keep publishing S seconds after every subscriber has the layer '
+                             '(inf: until Ctrl-C; default: %(default)s)')
+    parser.add_argument('--frame-id', default='map', help='frame of the layer')
+    options = parser.parse_args(argv)
+    if options.action == 'clear':
+        if options.coordinates:
+            parser.error('clear takes no boxes')
+        options.boxes = []
+    else:
+        options.boxes = _boxes(options.coordinates, parser)
+    return options
+
+
+def _spin_until(node, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return True
+
+
+def _run(node: ObstaclesHelper, options) -> int:
+    log = node.get_logger()
+    # the map, and the present layer if someone publishes one
+    _spin_until(node, lambda: node.map_geometry is not None and (
+        node.layer is not None or node.other_publishers() == 0), options.wait)
+    _spin_until(node, lambda: node.layer is not None or node.other_publishers() == 0, 0.5)
+    if node.map_geometry is not None:
+        geometry = node.map_geometry
+        data = None
+        if node.layer is not None:
+            data = node.layer[0] if node.layer[1] == geometry else resample(
+                node.layer[0], node.layer[1], geometry)
+    elif node.layer is not None:
+        data, geometry = node.layer[0], node.layer[1]
+    elif options.action == 'clear':
+        data, geometry = None, GridGeometry(1, 1, 1.0, 0.0, 0.0)  # no occupied cell: clears
+    else:
+        print(f'obstacles: error: no map and no obstacles layer within {options.wait:g} s on '
+              f'{node.publisher.topic_name}: start the scenario driver (or a map server) first',
+              file=sys.stderr)
+        return 1
+    layer = ObstacleLayer(geometry, data)
+    before = layer.occupied
+    if options.action == 'clear':
+        layer.clear()
+    for box in options.boxes:
+        cells = layer.add(box) if options.action == 'add' else layer.remove(box)
+        if cells == 0:
+            log.warning(f'box {box} lies outside the grid: nothing to {options.action}')
+    node.publisher.publish(layer.to_msg(frame_id=options.frame_id,
+                                        stamp=node.get_clock().now().to_msg()))
+    node.publisher.wait_for_all_acked(Duration(seconds=2.0))
+    print(f'obstacles: {options.action}: layer of {geometry.nx} x {geometry.ny} cells now has '
+          f'{layer.occupied} occupied (was {before}); published to '
+          f'{node.count_subscribers(node.publisher.topic_name)} subscriber(s)', flush=True)
+    deadline = time.monotonic() + options.hold
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return 0
+
+
+def main(args=None) -> int:
+    """Change the obstacle layer once and exit (0 on success)."""
+    argv = sys.argv if args is None else args
+    options = _parse(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
+        signal.signal(signum, signal.default_int_handler)
+    node = None
+    code = 1
+    try:
+        node = ObstaclesHelper()
+        code = _run(node, options)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

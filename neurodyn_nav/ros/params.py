@@ -1,0 +1,215 @@
+"""
+Declared ROS parameters: one descriptor helper for every node, and the speed-up overrides.
+
+Every parameter is declared once, with a description and a range, through
+:class:`ParameterSet`; rclpy then rejects an out-of-range value with its reason both when the node
+starts (``--params-file``, ``-p``: the declaration raises and the node exits with the reason) and
+when a client sets it later (the set-parameters service returns ``successful: false`` and the
+reason). Parameters that the node cannot change while it runs are ``read_only``; string
+parameters with a fixed set of values are checked by an on-set callback.
+"""
+
+import math
+
+from neurodyn_nav.core.robot import CarParams
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+
+#: rclpy's ranges must be finite: this stands for "no upper bound" of a float parameter.
+BIG = 1e9
+
+
+class ParameterError(ValueError):
+    """A parameter value that the node cannot start with; the message gives the reason."""
+
+
+class ParameterSet:
+    """Declare a node's parameters with descriptors, and check choices on every set."""
+
+    def __init__(self, node) -> None:
+        """Attach to ``node``: registers the on-set callback that checks string choices."""
+        self._node = node
+        self._choices = {}
+        self._runtime = {}  # name -> callable(value) applied after a successful set
+        node.add_on_set_parameters_callback(self._check)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def declare(self, name: str, default, description: str, *, low=None, high=None,
+                choices=None, read_only: bool = True, on_change=None):
+        """
+        Declare ``name`` with ``default`` and return its value (override or default).
+
+        ``low``/``high`` give the inclusive range of a number, ``choices`` the allowed strings.
+        ``read_only=False`` lets clients change it while the node runs; ``on_change(value)`` is
+        then called after each accepted change.
+
+        :raises ParameterError: if the given value is of the wrong type or out of range.
+        """
+        text = description
+        if isinstance(default, bool):
+            descriptor = ParameterDescriptor(description=text, read_only=read_only)
+        elif isinstance(default, int):
+            descriptor = ParameterDescriptor(
+                description=text, read_only=read_only,
+                integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
+        elif isinstance(default, float):
+            descriptor = ParameterDescriptor(
+                description=text, read_only=read_only,
+                floating_point_range=[FloatingPointRange(from_value=float(low),
+                                                         to_value=float(high), step=0.0)])
+        else:
+            descriptor = ParameterDescriptor(description=text, read_only=read_only)
+            if choices:
+                descriptor.additional_constraints = 'one of: ' + ', '.join(choices)
+        if choices:
+            self._choices[name] = tuple(choices)
+        try:
+            self._node.declare_parameter(name, default, descriptor)
+        except ParameterException as error:
+            raise ParameterError(f'parameter {name}: {error}') from None
+        if on_change is not None:  # after the declaration: its own value is not a change
+            self._runtime[name] = on_change
+        return self._node.get_parameter(name).value
+
+    def _check(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            allowed = self._choices.get(parameter.name)
+            if allowed and parameter.value not in allowed:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{parameter.name} must be one of {", ".join(allowed)}, '
+                           f'got {parameter.value!r}')
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters) -> None:
+        for parameter in parameters:
+            callback = self._runtime.get(parameter.name)
+            if callback is not None:
+                callback(parameter.value)
+
+
+def declare_car(params: ParameterSet) -> dict:
+    """
+    Declare the car's geometry and limits (``CarParams``) and return them as a dict.
+
+    The controller and the simulator both declare these; config/neurodyn_nav.yaml gives them
+    the same values in both sections.
+    """
+    wheelbase = params.declare('wheelbase', 1.0, 'l: distance rear axle to front axle [m]',
+                               low=0.01, high=100.0)
+    return {
+        'wheelbase': wheelbase,
+        'v_max': params.declare('v_max', 1.0, 'largest linear velocity |u1| [m/s]',
+                                low=0.01, high=100.0),
+        'phi_max': params.declare(
+            'phi_max', CarParams(wheelbase=wheelbase).phi_max,
+            'largest steering angle |phi| [rad]; default atan(2.6 l K_lattice), 2.6 times the '
+            'lattice turn of one 15 deg heading bin per 1 m cell (docs/planner.md, decision 15)',
+            low=0.001, high=1.5),
+        'phi_rate_max': params.declare('phi_rate_max', 2.0,
+                                       'largest steering rate |u2| [rad/s]',
+                                       low=0.001, high=1000.0),
+    }
+
+
+#: Executable of each node, and the node's name (its section in the parameter file).
+NODES = {'planner': 'neural_field_planner', 'controller': 'tracking_controller',
+         'simulator': 'robot_simulator', 'scenario': 'scenario_driver'}
+
+#: Parameters multiplied by the speed factor (rates) and divided by it (timeouts), per node.
+_FASTER = {
+    'tracking_controller': ('v_d', 'v_max', 'phi_rate_max', 'A1', 'A2', 'steer_taper'),
+    'robot_simulator': ('v_max', 'phi_rate_max'),
+}
+_SOONER = {
+    'neural_field_planner': ('odom_timeout',),
+    'tracking_controller': ('odom_timeout', 'plan_timeout'),
+    'robot_simulator': ('cmd_vel_timeout',),
+}
+
+
+def read_params_file(path) -> dict:
+    """Return ``{node: {name: value}}`` of a ROS 2 parameter file."""
+    import yaml
+
+    with open(path) as stream:
+        spec = yaml.safe_load(stream) or {}
+    return {node: dict((block or {}).get('ros__parameters', {}) or {})
+            for node, block in spec.items()}
+
+
+def speed_overrides(speed: float, base: dict) -> dict:
+    """
+    Return per-node overrides that run the robot ``speed`` times faster than ``base`` says.
+
+    ``base`` is :func:`read_params_file`'s result. Speeds, the steering rate and the rates of the
+    controller's additive states and taper are multiplied by ``speed``, the timeouts divided by
+    it, and the planner's network runs ``round(speed)`` times as many updates per cycle: per
+    metre travelled the run is that of ``base``. The controller and the simulator keep their
+    rates (their steps per metre shrink by ``speed``).
+    """
+    if not (math.isfinite(speed) and 0.1 <= speed <= 10.0):
+        raise ValueError(f'speed must lie in [0.1, 10], got {speed!r}')
+    out = {node: {} for node in NODES.values()}
+    if speed == 1.0:
+        return out
+    for node, names in _FASTER.items():
+        for name in names:
+            out[node][name] = float(base[node][name]) * speed
+    for node, names in _SOONER.items():
+        for name in names:
+            out[node][name] = float(base[node][name]) / speed
+    planner = base['neural_field_planner']
+    out['neural_field_planner']['updates_per_cycle'] = max(
+        1, int(round(planner['updates_per_cycle'] * speed)))
+    return out
+
+
+def scenario_overrides(scenario, base: dict) -> dict:
+    """
+    Return per-node overrides for a scenario: its headings, its radius and its start pose.
+
+    The planner gets the scenario's ``headings`` and ``robot_radius`` when that is larger than
+    the file's (the car needs the clearance); the simulator starts at the scenario's start.
+    """
+    planner = {'headings': int(scenario.headings)}
+    radius = float(base['neural_field_planner'].get('robot_radius', 0.0))
+    if scenario.robot_radius > radius:
+        planner['robot_radius'] = float(scenario.robot_radius)
+    start = scenario.start
+    return {'neural_field_planner': planner,
+            'robot_simulator': {'start_x': float(start.x), 'start_y': float(start.y),
+                                'start_yaw': float(start.yaw)}}
+
+
+def merge(*dicts) -> dict:
+    """Merge per-node override dicts (later ones win)."""
+    out = {}
+    for spec in dicts:
+        for node, values in spec.items():
+            out.setdefault(node, {}).update(values)
+    return out
+
+
+def node_arguments(node: str, params_file, overrides: dict) -> list:
+    """Return the ``--ros-args --params-file FILE -p name:=value ...`` of one node."""
+    return ['--ros-args', '--params-file', str(params_file)] + ros_args(overrides.get(node, {}))
+
+
+def ros_args(overrides: dict) -> list:
+    """Return ``-p name:=value`` arguments for a dict of overrides (floats written as floats)."""
+    args = []
+    for name, value in overrides.items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, float):
+            text = repr(value)
+        else:
+            text = str(value)
+        args += ['-p', f'{name}:={text}']
+    return args

@@ -1,0 +1,300 @@
+"""
+``planner``: the neural field planner node (``neural_field_planner``), a thin core wrapper.
+
+Subscribes ``map`` and ``obstacles`` (nav_msgs/OccupancyGrid, transient-local), ``goal_pose``
+(geometry_msgs/PoseStamped) and ``odom`` (nav_msgs/Odometry); publishes ``command_pose``
+(geometry_msgs/PoseStamped, eqn 7's next command location), ``plan`` (nav_msgs/Path, the rollout
+ahead; empty when the robot must not move), ``activity`` (nav_msgs/OccupancyGrid, the landscape)
+and ``planner_status`` (diagnostic_msgs/DiagnosticArray: the status message is the planner
+state, e.g. ``planning``). Every ``1 / update_rate`` seconds it places the present location on
+the latest odometry, runs ``updates_per_cycle`` network updates and reads out the plan: all of
+it :class:`neurodyn_nav.core.planner.Planner`. A bad message is logged with its reason and
+ignored; the planner keeps its last good state.
+"""
+
+import math
+import signal
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from neurodyn_nav.core import planner as core
+from neurodyn_nav.core.field import FieldParams, GoalError
+from neurodyn_nav.core.world import MapError
+from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+def _stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class PlannerNode(Node):
+    """The neural field planner: messages in, :class:`Planner` cycles, plan and status out."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare the parameters, build the core planner, subscribe and start the cycle."""
+        super().__init__('neural_field_planner', **kwargs)
+        params = ParameterSet(self)
+        ranges = FieldParams._RANGES
+        model = {
+            'n_theta': params.declare('headings', 24, 'heading bins of the network (24: 15 deg)',
+                                      low=ranges['n_theta'][0], high=ranges['n_theta'][1]),
+            'A': params.declare('A', 10.0, 'passive decay rate A of eqn (6)', low=ranges['A'][0],
+                                high=ranges['A'][1]),
+            'mu': params.declare('mu', 1.0, 'lateral weight scale, w = mu / d',
+                                 low=ranges['mu'][0], high=ranges['mu'][1]),
+            'r0': params.declare('r0', 2.0, 'connection radius r0 [cells]', low=ranges['r0'][0],
+                                 high=ranges['r0'][1]),
+            'E': params.declare('E', 100.0, 'external input E at the target (-E at obstacles)',
+                                low=ranges['E'][0], high=ranges['E'][1]),
+            'dt': params.declare('dt', 1.0, 'model time per network update (1 = one hop)',
+                                 low=ranges['dt'][0], high=ranges['dt'][1]),
+            'step_cells': params.declare('step_cells', 1.0, 'arc length of one motion [cells]',
+                                         low=ranges['step_cells'][0],
+                                         high=ranges['step_cells'][1]),
+            'heading_scale': params.declare(
+                'heading_scale', 1.0, 'length of one heading bin in state space [cells]',
+                low=ranges['heading_scale'][0], high=ranges['heading_scale'][1]),
+            'log_domain': params.declare(
+                'log_domain', True, 'store ln(activity) (false: the plain float64 form, which '
+                'underflows about 300 hops from the target)'),
+            'settle_tol': params.declare(
+                'settle_tol', 1e-6, 'largest change of ln(activity) that counts as settled',
+                low=ranges['settle_tol'][0], high=ranges['settle_tol'][1]),
+            'skip_tol': params.declare(
+                'skip_tol', 1e-12, 'a change of ln(activity) below this does not wake neighbours',
+                low=ranges['skip_tol'][0], high=ranges['skip_tol'][1]),
+        }
+        robot_radius = params.declare('robot_radius', 0.0,
+                                      'obstacle inflation (robot radius) [m]', low=0.0, high=BIG)
+        unknown = params.declare('unknown_is_obstacle', True,
+                                 'unknown map cells (-1) count as obstacles')
+        self._frame = params.declare('frame_id', 'map', 'frame of map, goals, odometry, plans')
+        rate = params.declare('update_rate', 20.0, 'planner cycles per second [Hz]',
+                              low=0.1, high=1000.0)
+        self._updates = params.declare(
+            'updates_per_cycle', 1, 'network updates per cycle', low=1, high=10000,
+            read_only=False, on_change=lambda v: setattr(self, '_updates', v))
+        horizon = params.declare(
+            'horizon', 12, 'rollout length published on plan [lattice steps]', low=1, high=10000,
+            read_only=False, on_change=lambda v: setattr(self._planner, 'horizon', v))
+        self._goal_heading = params.declare(
+            'goal_heading', True, "the goal's orientation is the target heading (false: any "
+            'heading; an all-zero quaternion always means any heading)', read_only=False,
+            on_change=lambda v: setattr(self, '_goal_heading', v))
+        goal_tolerance = params.declare(
+            'goal_tolerance', 0.75, 'the robot within this distance of the goal has reached it '
+            '[m] (0: only the target neuron counts)', low=0.0, high=BIG, read_only=False,
+            on_change=lambda v: setattr(self._planner, 'goal_tolerance', v))
+        goal_yaw_tolerance = params.declare(
+            'goal_yaw_tolerance', math.pi / 4, 'and within this of its heading, if it has one '
+            '[rad]', low=0.0, high=math.pi, read_only=False,
+            on_change=lambda v: setattr(self._planner, 'goal_yaw_tolerance', v))
+        self._odom_timeout = params.declare(
+            'odom_timeout', 0.5, 'odometry older than this is stale: empty plan [s]',
+            low=0.001, high=BIG, read_only=False,
+            on_change=lambda v: setattr(self, '_odom_timeout', v))
+        self._activity_every = params.declare(
+            'publish_activity_every', 10, 'publish activity every N cycles (0: never)',
+            low=0, high=1000000, read_only=False,
+            on_change=lambda v: setattr(self, '_activity_every', v))
+        self._status_period = params.declare(
+            'status_period', 1.0, 'planner_status at least this often, and on every change [s]',
+            low=0.01, high=BIG, read_only=False,
+            on_change=lambda v: setattr(self, '_status_period', v))
+        try:
+            field_params = FieldParams(**model).validate()
+            self._planner = core.Planner(
+                field_params, robot_radius=robot_radius, unknown_is_obstacle=unknown,
+                horizon=horizon, goal_tolerance=goal_tolerance,
+                goal_yaw_tolerance=goal_yaw_tolerance)
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+        self._odom = None  # (x, y, yaw, monotonic receive time [s])
+        self._pending_goal = None  # a goal received before the first map
+        self._obstacles_stamp = None
+        self._last_state = None
+        self._last_status_time = -math.inf
+        self._last_command = None
+        self._cycles = 0
+        self._problem = ''  # the reason of the last rejected message, reported in the status
+        self._command_pub = self.create_publisher(PoseStamped, 'command_pose', RELIABLE)
+        self._plan_pub = self.create_publisher(Path, 'plan', RELIABLE)
+        self._activity_pub = self.create_publisher(OccupancyGrid, 'activity', LATCHED)
+        self._status_pub = self.create_publisher(DiagnosticArray, 'planner_status', RELIABLE)
+        self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
+        self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
+        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self._timer = self.create_timer(1.0 / rate, self._cycle)
+        self.get_logger().info(
+            f'planner: {field_params.n_theta} headings, A={field_params.A:g}, '
+            f'mu={field_params.mu:g}, r0={field_params.r0:g}, E={field_params.E:g}; '
+            f'{rate:g} cycles/s x {self._updates} updates; waiting for a map on '
+            f'{self.resolve_topic_name("map")}')
+
+    # ------------------------------------------------------------------------------- inputs
+    def _reject(self, what: str, reason: str) -> None:
+        self._problem = f'{what}: {reason}'
+        self.get_logger().error(f'ignoring {what}: {reason}; keeping the last good state')
+
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'map')
+            occupancy = convert.map_from_msg(msg)
+            dropped = self._planner.set_map(occupancy)
+        except (MapError, ValueError) as error:
+            self._reject('map', str(error))
+            return
+        g = occupancy.geometry
+        self.get_logger().info(f'map: {g.nx} x {g.ny} cells of {g.resolution:g} m at '
+                               f'({g.origin_x:g}, {g.origin_y:g})')
+        if dropped:
+            self._problem = 'the goal was dropped: off the new map or inside an obstacle'
+            self.get_logger().warning(self._problem)
+        if self._pending_goal is not None:
+            goal, self._pending_goal = self._pending_goal, None
+            self._on_goal(goal)
+
+    def _on_obstacles(self, msg: OccupancyGrid) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'obstacles')
+            data, geometry = convert.grid_from_msg(msg)
+        except (MapError, ValueError) as error:
+            self._reject('obstacles', str(error))
+            return
+        stamp = _stamp_ns(msg.header)
+        if stamp and self._obstacles_stamp and stamp < self._obstacles_stamp:
+            self.get_logger().info('obstacles older than the layer in use (header.stamp): '
+                                   'ignored')
+            return
+        try:
+            self._planner.set_obstacles(data, geometry)
+        except (GoalError, MapError, ValueError) as error:
+            self._reject('obstacles', str(error))
+            return
+        self._obstacles_stamp = stamp or self._obstacles_stamp
+        self.get_logger().info(f'obstacles: {int((data >= 50).sum())} occupied cells')
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'goal')
+            x, y, yaw = convert.pose_from_msg(msg.pose)
+            yaw = yaw if self._goal_heading else None
+            if self._planner.field is None:
+                self._pending_goal = msg
+                self.get_logger().info('goal received before the map: kept until a map comes')
+                return
+            self._planner.set_goal(x, y, yaw)
+        except (GoalError, ValueError) as error:
+            self._reject('goal', str(error))
+            return
+        self._problem = ''
+        heading = 'any heading' if yaw is None else f'heading {yaw:.3f} rad'
+        self.get_logger().info(f'goal: ({x:.2f}, {y:.2f}), {heading}')
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'odometry')
+            x, y, yaw, _, _ = convert.odom_from_msg(msg)
+        except ValueError as error:
+            self._problem = f'odometry: {error}'
+            self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
+            return
+        self._odom = (x, y, yaw, time.monotonic())
+
+    # ------------------------------------------------------------------------------- cycle
+    def _cycle(self) -> None:
+        self._cycles += 1
+        fresh = self._odom is not None and \
+            time.monotonic() - self._odom[3] <= self._odom_timeout
+        if fresh and self._planner.field is not None:
+            try:
+                self._planner.track_pose(*self._odom[:3])
+            except ValueError as error:
+                fresh = False
+                self.get_logger().error(f'robot pose unusable: {error}',
+                                        throttle_duration_sec=2.0)
+        status = self._planner.cycle(self._updates)
+        if not fresh and status.state in (core.PLANNING, core.REACHED, core.UNREACHABLE,
+                                          core.WAITING_FOR_ACTIVITY):
+            status = core.PlanStatus(core.WAITING_FOR_POSE, ms_per_update=status.ms_per_update,
+                                     iterations=status.iterations)
+        stamp = self.get_clock().now().to_msg()
+        moving = status.state == core.PLANNING
+        self._plan_pub.publish(convert.path_to_msg(status.plan if moving else (),
+                                                   frame_id=self._frame, stamp=stamp))
+        if moving:
+            self._command_pub.publish(convert.pose_stamped(*status.command, frame_id=self._frame,
+                                                           stamp=stamp))
+        self._publish_status(status, stamp)
+        if self._activity_every and self._cycles % self._activity_every == 0 \
+                and self._planner.field is not None:
+            self._activity_pub.publish(convert.activity_to_msg(
+                self._planner.field.log_activity(), self._planner.field.geometry,
+                frame_id=self._frame, stamp=stamp))
+
+    def _publish_status(self, status, stamp) -> None:
+        now = time.monotonic()
+        changed = status.state != self._last_state
+        if changed:
+            self._log_state(status)
+        if not changed and now - self._last_status_time < self._status_period:
+            return
+        self._last_state = status.state
+        self._last_status_time = now
+        values = []
+        goal = self._planner.goal
+        if goal is not None:
+            values.append(('goal', f'{goal[0]:.3f} {goal[1]:.3f} '
+                           + ('any' if goal[2] is None else f'{goal[2]:.4f}')))
+        if status.present is not None:
+            values.append(('present', '{:.3f} {:.3f} {:.4f}'.format(*status.present)))
+        if self._problem:
+            values.append(('last_rejected', self._problem))
+        self._status_pub.publish(convert.status_to_msg(
+            status, name=self.get_name(), stamp=stamp, values=values))
+
+    def _log_state(self, status) -> None:
+        log = self.get_logger()
+        if status.state == core.UNREACHABLE:
+            log.error('goal unreachable: the settled landscape has no activity around the robot;'
+                      ' the robot stops (empty plan)')
+        elif status.state == core.REACHED:
+            log.info('goal reached')
+        else:
+            log.info(f'state: {status.state}')
+
+
+def main(args=None) -> int:
+    """Run the planner node until Ctrl-C or SIGTERM."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
+        signal.signal(signum, signal.default_int_handler)
+    node = None
+    code = 0
+    try:
+        node = PlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as error:
+        print(f'planner: error: {error}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

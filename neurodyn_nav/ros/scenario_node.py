@@ -1,0 +1,298 @@
+"""
+``scenario``: the scenario driver node (``scenario_driver``).
+
+``ros2 run neurodyn_nav scenario FILE.yaml`` (or the parameter ``scenario_file``) reads a
+scenario file (:func:`neurodyn_nav.core.scenario.load_scenario`), publishes its ``map`` and an
+empty ``obstacles`` layer (both transient-local), puts the robot at the start (``initialpose``,
+repeated until ``odom`` shows it there), sends the goal (``goal_pose``, repeated while
+``planner_status`` says the planner waits for one), and fires the scenario's events from the
+robot's odometry: boxes added to or removed from the dynamic layer (the whole layer is published
+again), a new goal. ``after_steps`` counts the cells the robot has entered since the start.
+
+It ends when the robot is within ``goal_tolerance`` of the goal (and ``goal_yaw_tolerance`` of its
+heading, if it has one), when the robot collides (it enters an obstacle cell by its own check or
+``collision`` says so) or when it times out (``timeout``, or the scenario's ``max_steps``). It then
+prints a one-line JSON summary (``reached``, ``collided``, ``time_s``, ``path_length``, ...) and
+exits 0 only when the robot reached the goal without a collision.
+"""
+
+import json
+import math
+import signal
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from neurodyn_nav.core.scenario import load_scenario, ScenarioError
+from neurodyn_nav.core.world import load_map, MapError, World
+from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import Bool
+
+#: Planner states in which the planner has no goal yet (the goal is sent again).
+_NO_GOAL = ('waiting for map', 'waiting for goal')
+_JUMP = 2.0  # [m] an odometry step longer than this is a reset, not travel
+
+
+class ScenarioDriver(Node):
+    """Publish a scenario's world, start and goal; fire its events; judge the run."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare the parameters, load the scenario and publish its map and empty layer."""
+        super().__init__('scenario_driver', **kwargs)
+        params = ParameterSet(self)
+        path = params.declare('scenario_file', '', 'scenario YAML (the first command-line '
+                              'argument sets it)')
+        self._timeout = params.declare('timeout', 600.0, 'give up after this long [s]',
+                                       low=0.1, high=BIG)
+        self._tolerance = params.declare('goal_tolerance', 1.0,
+                                         'reached within this distance of the goal [m]',
+                                         low=0.0, high=BIG)
+        self._yaw_tolerance = params.declare(
+            'goal_yaw_tolerance', math.pi / 4,
+            'and within this of its heading, when it has one [rad]', low=0.0, high=math.pi)
+        self._start_tolerance = params.declare(
+            'start_tolerance', 0.5, 'the robot counts as placed within this of the start [m]',
+            low=0.0, high=BIG)
+        self._resend = params.declare('resend_period', 1.0,
+                                      'initialpose / goal sent again after this [s]',
+                                      low=0.01, high=BIG)
+        self._frame = params.declare('frame_id', 'map', 'frame of everything published')
+        self._start_delay = params.declare(
+            'start_delay', 1.0, 'wait this long before placing the robot, so that every node '
+            'and a recorder have discovered the driver [s]', low=0.0, high=BIG)
+        if not path:
+            raise ParameterError('no scenario: pass FILE.yaml or -p scenario_file:=FILE.yaml')
+        try:
+            self._scenario = load_scenario(path)
+            occupancy = load_map(self._scenario.map_path)
+        except (ScenarioError, MapError) as error:
+            raise ParameterError(str(error)) from None
+        self._world = World(occupancy)  # the referee's world: static map + the events' boxes
+        self._map_msg = convert.grid_to_msg(occupancy.data, occupancy.geometry,
+                                            frame_id=self._frame, stamp=self._now())
+        self._pending = list(enumerate(self._scenario.events))
+        self._fired = []
+        self._goal = self._scenario.goal
+        self._odom = None  # (x, y, yaw)
+        self._odom_time = -math.inf  # monotonic receive time of the last odometry
+        self._placed_time = None  # monotonic time of the last initialpose
+        self._cell = None
+        self._steps = 0
+        self._length = 0.0
+        self._planner_state = None
+        self._collision_reported = False
+        self._phase = 'placing'
+        self._last_send = -math.inf
+        self._began = None  # monotonic time of the first goal
+        self._created = time.monotonic()
+        self.result = None
+        self._map_pub = self.create_publisher(OccupancyGrid, 'map', LATCHED)
+        self._obstacles_pub = self.create_publisher(OccupancyGrid, 'obstacles', LATCHED)
+        self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', RELIABLE)
+        self._initial_pub = self.create_publisher(PoseWithCovarianceStamped, 'initialpose',
+                                                  RELIABLE)
+        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self.create_subscription(DiagnosticArray, 'planner_status', self._on_status, RELIABLE)
+        self.create_subscription(Bool, 'collision', self._on_collision, LATCHED)
+        self._map_pub.publish(self._map_msg)
+        self._publish_layer()
+        self._timer = self.create_timer(0.1, self._tick)
+        s = self._scenario
+        self.get_logger().info(f'scenario {s.name}: map {s.map_path.name}, start ({s.start.x:g}, '
+                               f'{s.start.y:g}, {s.start.yaw:g}), goal ({s.goal.x:g}, '
+                               f'{s.goal.y:g}), {len(s.events)} event(s)')
+
+    def _now(self):
+        return self.get_clock().now().to_msg()
+
+    def _publish_layer(self) -> None:
+        data = np.where(self._world.added_mask, 100, 0).astype(np.int8)
+        self._obstacles_pub.publish(convert.grid_to_msg(data, self._world.geometry,
+                                                        frame_id=self._frame, stamp=self._now()))
+
+    def _send_goal(self) -> None:
+        goal = self._goal
+        self._goal_pub.publish(convert.pose_stamped(goal.x, goal.y, goal.yaw,
+                                                    frame_id=self._frame, stamp=self._now()))
+        self._last_send = time.monotonic()
+
+    def _send_start(self) -> None:
+        start = self._scenario.start
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = self._frame
+        msg.header.stamp = self._now()
+        msg.pose.pose = convert.pose_stamped(start.x, start.y, start.yaw, frame_id=self._frame,
+                                             stamp=msg.header.stamp).pose
+        self._initial_pub.publish(msg)
+        self._last_send = self._placed_time = time.monotonic()
+
+    # ------------------------------------------------------------------------------- inputs
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        if msg.status:
+            self._planner_state = msg.status[0].message
+
+    def _on_collision(self, msg: Bool) -> None:
+        if msg.data and self._phase == 'running':
+            self._collision_reported = True
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            x, y, yaw, _, _ = convert.odom_from_msg(msg)
+        except ValueError as error:
+            self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
+            return
+        previous, self._odom = self._odom, (x, y, yaw)
+        self._odom_time = time.monotonic()
+        if self._phase != 'running':
+            return
+        if previous is not None:
+            hop = math.hypot(x - previous[0], y - previous[1])
+            if hop > _JUMP:
+                self.get_logger().warning(f'odometry jumped {hop:.2f} m: not counted as travel')
+            else:
+                self._length += hop
+        cell = self._world.geometry.cell_of(x, y)
+        if cell != self._cell:
+            self._cell = cell
+            self._steps += 1
+        self._fire(x, y)
+        self._judge(x, y, yaw)
+
+    # ------------------------------------------------------------------------------- the run
+    def _fire(self, x: float, y: float) -> None:
+        for index, event in list(self._pending):
+            if not event.when.fires(x, y, self._steps):
+                continue
+            self._pending.remove((index, event))
+            for box in event.add_obstacles:
+                self._world.add_box(box)
+            for box in event.remove_obstacles:
+                static = self._world.geometry.box_slices(box)
+                if static is not None and self._world.static_mask[static].any():
+                    self.get_logger().warning(
+                        f'event {index}: box {list(box)} covers static map cells; the obstacles '
+                        'topic can only clear boxes of the dynamic layer')
+                self._world.remove_box(box)
+            if event.add_obstacles or event.remove_obstacles:
+                self._publish_layer()
+            if event.goal is not None:
+                self._goal = event.goal
+                self._send_goal()
+            note = {'event': index, 'at': [round(x, 3), round(y, 3)], 'steps': self._steps,
+                    'time_s': round(time.monotonic() - self._began, 3)}
+            self._fired.append(note)
+            self.get_logger().info(
+                f'event {index} fired at ({x:.2f}, {y:.2f}) after {self._steps} steps: '
+                f'{len(event.add_obstacles)} box(es) added, {len(event.remove_obstacles)} '
+                f'removed' + (', new goal' if event.goal is not None else ''))
+
+    def _judge(self, x: float, y: float, yaw: float) -> None:
+        goal = self._goal
+        cell = self._world.geometry.cell_of(x, y)
+        if cell is None or self._world.raw_mask()[cell[1], cell[0]] or self._collision_reported:
+            self._finish(reached=False, collided=True, why='collision at '
+                         f'({x:.2f}, {y:.2f})')
+            return
+        near = math.hypot(x - goal.x, y - goal.y) <= self._tolerance
+        aligned = goal.yaw is None or abs(math.remainder(yaw - goal.yaw, 2 * math.pi)) <= \
+            self._yaw_tolerance
+        if near and aligned:
+            self._finish(reached=True, collided=False, why='goal reached')
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._phase == 'placing':
+            if now - self._created < self._start_delay:
+                return
+            start = self._scenario.start
+            odom = self._odom
+            placed = self._placed_time is not None and self._odom_time > self._placed_time + 0.05
+            if placed and math.hypot(odom[0] - start.x, odom[1] - start.y) <= \
+                    self._start_tolerance and abs(math.remainder(odom[2] - start.yaw,
+                                                                 2 * math.pi)) <= 0.1:
+                self._phase = 'running'
+                self._began = now
+                self._cell = self._world.geometry.cell_of(odom[0], odom[1])
+                self._send_goal()
+                self.get_logger().info('robot at the start: goal sent, run started')
+            elif now - self._last_send >= self._resend:
+                self._send_start()
+            if now - self._created > self._timeout:
+                self._finish(reached=False, collided=False, why='the robot never reached the '
+                             'start (no simulator or odometry?)', timed_out=True)
+            return
+        if self._phase != 'running':
+            return
+        if self._planner_state in _NO_GOAL and now - self._last_send >= self._resend:
+            self._send_goal()
+        limit = self._scenario.max_steps
+        if now - self._began > self._timeout or (limit is not None and self._steps > limit):
+            self._finish(reached=False, collided=False, why='timed out', timed_out=True)
+
+    def _finish(self, *, reached: bool, collided: bool, why: str, timed_out: bool = False):
+        if self._phase == 'done':
+            return
+        self._phase = 'done'
+        odom = self._odom
+        self.result = {
+            'scenario': self._scenario.name, 'reached': reached, 'collided': collided,
+            'timed_out': timed_out,
+            'time_s': round(time.monotonic() - (self._began or self._created), 3),
+            'path_length': round(self._length, 3), 'steps': self._steps,
+            'events_fired': self._fired,
+            'final_pose': None if odom is None else [round(v, 3) for v in odom],
+            'goal': [self._goal.x, self._goal.y, self._goal.yaw],
+        }
+        (self.get_logger().info if reached else self.get_logger().error)(f'run ended: {why}')
+
+    @property
+    def exit_code(self) -> int:
+        """Return 0 when the robot reached the goal without a collision, else 1."""
+        ok = self.result is not None and self.result['reached'] and not self.result['collided']
+        return 0 if ok else 1
+
+
+def main(args=None) -> int:
+    """Drive one scenario; print its JSON summary; exit 0 only on a collision-free arrival."""
+    argv = sys.argv if args is None else args
+    positional = remove_ros_args(argv)[1:]
+    if len(positional) > 1 or (positional and positional[0] in ('-h', '--help')):
+        print('usage: scenario [FILE.yaml] [--ros-args ...]', file=sys.stderr)
+        return 2
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
+        signal.signal(signum, signal.default_int_handler)
+    node = None
+    code = 1
+    try:
+        overrides = [Parameter('scenario_file', value=positional[0])] if positional else []
+        node = ScenarioDriver(parameter_overrides=overrides)
+        while node.result is None:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        print(json.dumps(node.result), flush=True)
+        code = node.exit_code
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    except ParameterError as error:
+        print(f'scenario: error: {error}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,230 @@
+"""
+``simulator``: the robot simulator node (``robot_simulator``), the core car model at a fixed rate.
+
+Subscribes ``cmd_vel`` (geometry_msgs/Twist), ``map`` and ``obstacles`` (nav_msgs/OccupancyGrid,
+transient-local) and ``initialpose`` (geometry_msgs/PoseWithCovarianceStamped); publishes
+``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``) and ``collision`` (std_msgs/Bool: true
+from the moment the robot entered an obstacle cell until it is placed anew).
+
+Twist to the car's inputs: ``u1 = linear.x``; the commanded steering angle is
+``phi_c = atan(l angular.z / linear.x)`` (held while ``|linear.x|`` is below 1 mm/s, where it is
+undefined), and the steering moves towards it at up to ``phi_rate_max``:
+``u2 = clamp((phi_c - phi) / dt, +-phi_rate_max)``. Then :func:`neurodyn_nav.core.robot.step`
+integrates the car exactly over ``dt = 1 / rate``. A stale ``cmd_vel`` (older than
+``cmd_vel_timeout``) stops the robot; ``initialpose`` puts it there with phi = 0.
+"""
+
+import math
+import signal
+import sys
+import time
+
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry
+from neurodyn_nav.core.robot import CarParams, CarState, step
+from neurodyn_nav.core.world import MapError
+from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Bool
+
+_STILL = 1e-3  # [m/s] below this |linear.x| the steering angle of a Twist is undefined
+
+
+def _stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _occupied(grid, x: float, y: float) -> bool:
+    """Return True when (x, y) lies in an occupied cell (>= 50) of ``grid`` = (data, geometry)."""
+    if grid is None:
+        return False
+    data, geometry = grid
+    cell = geometry.cell_of(x, y)
+    return cell is not None and bool(data[cell[1], cell[0]] >= 50)
+
+
+class SimulatorNode(Node):
+    """Kinematic car driven by cmd_vel; publishes odometry and collisions."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare the parameters, place the robot at the start pose and start the clock."""
+        super().__init__('robot_simulator', **kwargs)
+        params = ParameterSet(self)
+        car = declare_car(params)
+        rate = params.declare('rate', 100.0, 'integration and odometry rate [Hz]',
+                              low=0.1, high=10000.0)
+        self._cmd_timeout = params.declare(
+            'cmd_vel_timeout', 0.5, 'cmd_vel older than this is stale: the robot stops [s]',
+            low=1e-3, high=BIG, read_only=False,
+            on_change=lambda v: setattr(self, '_cmd_timeout', v))
+        self._frame = params.declare('frame_id', 'map', 'frame of the odometry pose')
+        self._child = params.declare('child_frame_id', 'base_link', 'frame of the robot')
+        start = (params.declare('start_x', 0.0, 'x before any initialpose [m]', low=-BIG,
+                                high=BIG),
+                 params.declare('start_y', 0.0, 'y before any initialpose [m]', low=-BIG,
+                                high=BIG),
+                 params.declare('start_yaw', 0.0, 'yaw before any initialpose [rad]',
+                                low=-2 * math.pi, high=2 * math.pi))
+        self._stop_on_collision = params.declare(
+            'stop_on_collision', True, 'after a collision the robot stays put until placed '
+            'anew (initialpose)', read_only=False,
+            on_change=lambda v: setattr(self, '_stop_on_collision', v))
+        try:
+            self._car = CarParams(**car)
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+        self._dt = 1.0 / rate
+        self._state = CarState(*start, 0.0)
+        self._phi_command = 0.0
+        self._cmd = None  # (u1, yaw_rate, monotonic receive time)
+        self._map = None  # (data, geometry)
+        self._obstacles = None
+        self._obstacles_stamp = None
+        self._collided = False
+        self._inside = False  # the base point is in an obstacle cell (placed or driven there)
+        self._last_collision_publish = -math.inf
+        self._odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
+        self._collision_pub = self.create_publisher(Bool, 'collision', LATCHED)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd, RELIABLE)
+        self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
+        self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                                 RELIABLE)
+        self._timer = self.create_timer(self._dt, self._tick)
+        self._publish_collision()
+        self.get_logger().info(f'simulator: {rate:g} Hz, robot at ({start[0]:g}, {start[1]:g}, '
+                               f'{start[2]:g})')
+
+    # ------------------------------------------------------------------------------- inputs
+    def _on_cmd(self, msg: Twist) -> None:
+        v, w = msg.linear.x, msg.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.get_logger().error(f'ignoring cmd_vel ({v}, {w}): not finite; stopping',
+                                    throttle_duration_sec=2.0)
+            self._cmd = None
+            return
+        self._cmd = (float(v), float(w), time.monotonic())
+
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'map')
+            self._map = convert.grid_from_msg(msg)
+        except (MapError, ValueError) as error:
+            self.get_logger().error(f'ignoring map: {error}; keeping the last good map')
+            return
+        self._check_inside(placed=True)
+
+    def _on_obstacles(self, msg: OccupancyGrid) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'obstacles')
+            grid = convert.grid_from_msg(msg)
+        except (MapError, ValueError) as error:
+            self.get_logger().error(f'ignoring obstacles: {error}; keeping the last good layer')
+            return
+        stamp = _stamp_ns(msg.header)
+        if stamp and self._obstacles_stamp and stamp < self._obstacles_stamp:
+            return  # older than the layer in use
+        self._obstacles = grid
+        self._obstacles_stamp = stamp or self._obstacles_stamp
+        self._check_inside(placed=True)
+
+    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'initialpose')
+            x, y, yaw = convert.pose_from_msg(msg.pose.pose)
+            if yaw is None:
+                raise ValueError('orientation is the all-zero quaternion')
+        except ValueError as error:
+            self.get_logger().error(f'ignoring initialpose: {error}; the robot stays where it '
+                                    'is')
+            return
+        self._state = CarState(x, y, yaw, 0.0)
+        self._phi_command = 0.0
+        self._cmd = None
+        self._collided = False
+        self._inside = False
+        self.get_logger().info(f'robot placed at ({x:.2f}, {y:.2f}, {yaw:.3f})')
+        self._check_inside(placed=True)
+        self._publish_collision()
+
+    # ------------------------------------------------------------------------------- motion
+    def _in_obstacle(self, x: float, y: float) -> bool:
+        if self._map is None:
+            return False
+        if self._map[1].cell_of(x, y) is None:
+            return True  # off the map
+        return _occupied(self._map, x, y) or _occupied(self._obstacles, x, y)
+
+    def _check_inside(self, *, placed: bool) -> None:
+        inside = self._in_obstacle(self._state.x, self._state.y)
+        if inside and not self._inside:
+            where = f'({self._state.x:.2f}, {self._state.y:.2f})'
+            if placed:
+                self.get_logger().warning(f'the robot at {where} is inside an obstacle cell')
+            else:
+                self._collided = True
+                self.get_logger().error(f'collision: the robot entered an obstacle cell at '
+                                        f'{where}')
+                self._publish_collision()
+        self._inside = inside
+
+    def _publish_collision(self) -> None:
+        self._collision_pub.publish(Bool(data=self._collided))
+        self._last_collision_publish = time.monotonic()
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        u1 = 0.0
+        if self._cmd is not None and now - self._cmd[2] <= self._cmd_timeout:
+            u1, w, _ = self._cmd
+            if abs(u1) >= _STILL:
+                self._phi_command = math.atan(self._car.wheelbase * w / u1)
+        elif self._cmd is not None:
+            self.get_logger().warning('cmd_vel is stale: the robot stops',
+                                      throttle_duration_sec=2.0)
+            self._cmd = None
+        if self._collided and self._stop_on_collision:
+            u1 = 0.0
+        limit = self._car.phi_rate_max
+        u2 = min(max((self._phi_command - self._state.phi) / self._dt, -limit), limit)
+        self._state = step(self._state, u1, u2, self._dt, self._car)
+        if u1 != 0.0:
+            self._check_inside(placed=False)
+        s = self._state
+        self._odom_pub.publish(convert.odom_to_msg(
+            s.x, s.y, s.yaw, u1, u1 * math.tan(s.phi) / self._car.wheelbase,
+            frame_id=self._frame, child_frame_id=self._child,
+            stamp=self.get_clock().now().to_msg()))
+        if now - self._last_collision_publish >= 1.0:
+            self._publish_collision()
+
+
+def main(args=None) -> int:
+    """Run the simulator node until Ctrl-C or SIGTERM."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
+        signal.signal(signum, signal.default_int_handler)
+    node = None
+    code = 0
+    try:
+        node = SimulatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as error:
+        print(f'simulator: error: {error}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""
+A small launcher: the nodes of one run as processes (launch_ros is not installable here).
+
+:class:`System` starts ``record`` (optional), ``simulator``, ``controller``, ``planner`` and
+``scenario`` from the install tree (the console scripts ``ros2 run`` would start) with the
+parameter file and per-node overrides, each with DDS kept on this machine, and stops them in
+order: first the scenario driver and the planner, then the controller (its last command is a
+zero Twist), the simulator, and the recorder last, so that the bag holds the whole run.
+"""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from neurodyn_nav.ros.params import node_arguments, NODES
+
+PACKAGE = 'neurodyn_nav'
+
+_MODULES = {
+    'planner': 'neurodyn_nav.ros.planner_node',
+    'controller': 'neurodyn_nav.ros.controller_node',
+    'simulator': 'neurodyn_nav.ros.simulator_node',
+    'scenario': 'neurodyn_nav.ros.scenario_node',
+    'obstacles': 'neurodyn_nav.ros.obstacles',
+    'record': 'neurodyn_nav.bag.record',
+    'replay': 'neurodyn_nav.bag.replay',
+}
+
+
+def install_prefix():
+    """Return this package's install prefix (from AMENT_PREFIX_PATH), or None."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix and (pathlib.Path(prefix) / 'lib' / PACKAGE).is_dir():
+            return pathlib.Path(prefix)
+    return None
+
+
+def executable(name: str) -> list:
+    """Return the argv prefix of executable ``name``: the console script, else ``python -m``."""
+    prefix = install_prefix()
+    if prefix is not None and (prefix / 'lib' / PACKAGE / name).is_file():
+        return [str(prefix / 'lib' / PACKAGE / name)]
+    return [sys.executable, '-m', _MODULES[name]]
+
+
+def share_dir() -> pathlib.Path:
+    """Return the package's share directory (install tree), else the source tree's root."""
+    prefix = install_prefix()
+    if prefix is not None and (prefix / 'share' / PACKAGE).is_dir():
+        return prefix / 'share' / PACKAGE
+    return pathlib.Path(__file__).resolve().parents[2]
+
+
+def ros_environment() -> dict:
+    """Return this process's environment with DDS discovery kept on this machine."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class System:
+    """The processes of one run; use as a context manager (stops everything on exit)."""
+
+    def __init__(self, *, scenario, params_file, overrides: dict, log_dir,
+                 bag=None, echo=None) -> None:
+        """
+        Prepare a run of ``scenario`` (a file) with ``params_file`` and per-node ``overrides``.
+
+        ``bag``: record the run into this new folder. ``log_dir``: each process's output goes
+        to ``<log_dir>/<name>.log``. ``echo(line)`` gets the scenario driver's output lines.
+        """
+        self.scenario = pathlib.Path(scenario)
+        self.params_file = pathlib.Path(params_file)
+        self.overrides = overrides
+        self.log_dir = pathlib.Path(log_dir)
+        self.bag = None if bag is None else pathlib.Path(bag)
+        self.echo = echo
+        self.processes = {}  # name -> Popen
+        self.result = None
+        self.driver_output = []
+        self._reader = None
+
+    def _spawn(self, name: str, args: list, *, pipe: bool = False) -> subprocess.Popen:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_dir / f'{name}.log', 'w')
+        process = subprocess.Popen(
+            executable(name) + [str(a) for a in args], env=ros_environment(),
+            stdout=subprocess.PIPE if pipe else log, stderr=log, text=True,
+            stdin=subprocess.DEVNULL, process_group=0)
+        process.log = log
+        self.processes[name] = process
+        return process
+
+    def start(self) -> None:
+        """Start the recorder (if any), the three nodes, then the scenario driver."""
+        if self.bag is not None:
+            self._spawn('record', ['-o', self.bag])
+        for name in ('simulator', 'controller', 'planner'):
+            self._spawn(name, node_arguments(NODES[name], self.params_file, self.overrides))
+        if self.bag is not None:
+            time.sleep(0.5)  # the recorder sees the nodes' publishers before the map goes out
+        driver = self._spawn('scenario', [self.scenario] + node_arguments(
+            NODES['scenario'], self.params_file, self.overrides), pipe=True)
+        self._reader = threading.Thread(target=self._read_driver, args=(driver,), daemon=True)
+        self._reader.start()
+
+    def _read_driver(self, process) -> None:
+        for line in process.stdout:
+            line = line.rstrip('\n')
+            self.driver_output.append(line)
+            if line.startswith('{'):
+                try:
+                    self.result = json.loads(line)
+                except ValueError:
+                    pass
+            if self.echo is not None:
+                self.echo(line)
+
+    def wait(self, timeout: float = None) -> int:
+        """
+        Wait until the scenario driver ends (or a node dies); return the driver's exit code.
+
+        Returns None on ``timeout`` [s].
+        """
+        deadline = None if timeout is None else time.monotonic() + timeout
+        driver = self.processes['scenario']
+        while driver.poll() is None:
+            for name, process in self.processes.items():
+                if name != 'scenario' and process.poll() is not None:
+                    raise RuntimeError(f'{name} exited with code {process.returncode}; see '
+                                       f'{self.log_dir / (name + ".log")}')
+            if deadline is not None and time.monotonic() > deadline:
+                return None
+            time.sleep(0.1)
+        self._reader.join(timeout=5.0)
+        return driver.returncode
+
+    def stop(self, timeout: float = 10.0) -> dict:
+        """
+        Stop every process in order (recorder last); return their exit codes.
+
+        SIGINT first (Ctrl-C), SIGTERM after ``timeout`` [s], SIGKILL after another; a second
+        Ctrl-C meanwhile skips to SIGTERM, so that the recorder still closes its bag.
+        """
+        codes = {}
+        for name in ('scenario', 'planner', 'controller', 'simulator', 'record'):
+            process = self.processes.get(name)
+            if process is None:
+                continue
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+                if process.poll() is not None:
+                    break
+                process.send_signal(sig)
+                try:
+                    process.wait(timeout=timeout)
+                except (subprocess.TimeoutExpired, KeyboardInterrupt):
+                    continue
+            process.wait()
+            process.log.close()
+            codes[name] = process.returncode
+        return codes
+
+    def __enter__(self) -> 'System':
+        """Start the processes."""
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Stop the processes."""
+        self.stop()

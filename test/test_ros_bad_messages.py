@@ -1,0 +1,195 @@
+"""
+Bad messages and lost peers, with planner, controller and simulator as processes.
+
+An OccupancyGrid whose data length does not match its size, a NaN pose (odometry, goal, initial
+pose), a goal off the map or inside an obstacle and an unreachable goal are each logged with a
+reason, and the nodes keep running on their last good state; where the robot cannot go on, it
+stops. The controller stops the robot on stale odometry and with its last command at shutdown;
+the simulator stops it on a stale cmd_vel.
+"""
+
+import math
+import signal
+import time
+
+from nav_msgs.msg import OccupancyGrid
+from neurodyn_nav.core.world import load_map
+from neurodyn_nav.ros import convert
+import pytest
+import rclpy
+from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, start_node
+
+START = (5.0, 15.0, 0.0)
+GOAL = (45.0, 15.0)
+
+
+class Stack:
+    """The three nodes, each logging into a file the tests read while it runs."""
+
+    def __init__(self, folder) -> None:
+        self.folder = folder
+        self.spec = overrides(extra={'robot_simulator': {'start_x': START[0],
+                                                         'start_y': START[1]}})
+        self.processes = {}
+        self.logs = {}
+        for name in ('simulator', 'controller', 'planner'):
+            self.start(name)
+
+    def start(self, name: str) -> None:
+        self.logs[name] = open(self.folder / f'{name}.log', 'a')
+        self.processes[name] = start_node(name, self.spec, stdout=self.logs[name])
+
+    def log(self, name: str) -> str:
+        return (self.folder / f'{name}.log').read_text()
+
+    def stop(self, name: str, sig=signal.SIGINT) -> int:
+        process = self.processes.pop(name)
+        process.send_signal(sig)
+        process.wait(timeout=10.0)
+        self.logs[name].close()
+        return process.returncode
+
+
+@pytest.fixture(scope='module')
+def system(tmp_path_factory):
+    rclpy.init()
+    stack = Stack(tmp_path_factory.mktemp('bad'))
+    probe = Probe('bad_probe')
+    geometry = load_map(MAPS / 'open_50x30.yaml').geometry
+    probe.map_pub.publish(map_msg('open_50x30', probe.node))
+    probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
+    probe.wait_for_subscribers(probe.goal_pub)
+    probe.wait_for_subscribers(probe.initial_pub)
+    yield stack, probe, geometry
+    for name in list(stack.processes):
+        stack.stop(name)
+    probe.destroy()
+    rclpy.try_shutdown()
+
+
+def waits_for(stack, name, text, timeout=5.0, since=0) -> bool:
+    deadline = time.monotonic() + timeout
+    while text not in stack.log(name)[since:]:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def moving(probe, seconds=0.5) -> bool:
+    """Return True when the robot moves more than 0.5 m within ``seconds`` (from now)."""
+    spin_for(probe.node, 0.1)
+    x0, y0, _ = probe.pose()
+    spin_for(probe.node, seconds)
+    x1, y1, _ = probe.pose()
+    return math.hypot(x1 - x0, y1 - y0) > 0.5
+
+
+def restart_run(probe, geometry, goal=GOAL, boxes=()):
+    probe.obstacles_pub.publish(boxes_msg(geometry, list(boxes), probe.node))
+    probe.place(*START)
+    assert spin_until(probe.node, lambda: probe.pose() is not None and math.hypot(
+        probe.pose()[0] - START[0], probe.pose()[1] - START[1]) < 0.05, 10.0)
+    probe.send_goal(*goal)
+    assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 20.0), probe.state
+
+
+def test_grid_with_wrong_data_length_is_ignored(system):
+    stack, probe, geometry = system
+    restart_run(probe, geometry)
+    bad = OccupancyGrid()
+    bad.header.frame_id = 'map'
+    bad.info.width, bad.info.height, bad.info.resolution = 50, 30, 1.0
+    bad.info.origin.orientation.w = 1.0
+    bad.data = [0] * 10
+    probe.map_pub.publish(bad)
+    probe.obstacles_pub.publish(bad)
+    reason = 'grid data has 10 cells, but width x height = 50 x 30 = 1500'
+    assert waits_for(stack, 'planner', f'ignoring map: {reason}')
+    assert waits_for(stack, 'planner', f'ignoring obstacles: {reason}')
+    assert waits_for(stack, 'simulator', f'ignoring map: {reason}')
+    assert moving(probe), 'the robot should go on with the last good map'
+    assert probe.state == 'planning'
+    probe.map_pub.publish(map_msg('open_50x30', probe.node))
+
+
+def test_nan_poses_are_ignored(system):
+    stack, probe, geometry = system
+    restart_run(probe, geometry)
+    nan = float('nan')
+    probe.odom_pub.publish(convert.odom_to_msg(nan, 15.0, 0.0, 1.0, 0.0, frame_id='map',
+                                               child_frame_id='base_link', stamp=probe.stamp()))
+    probe.send_goal(nan, 10.0)
+    probe.place(nan, 10.0, 0.0)
+    assert waits_for(stack, 'planner', 'ignoring odometry: position (nan, 15.0, 0.0) is not '
+                     'finite')
+    assert waits_for(stack, 'controller', 'ignoring odometry: position (nan')
+    assert waits_for(stack, 'planner', 'ignoring goal: position (nan, 10.0, 0.0) is not finite')
+    assert waits_for(stack, 'simulator', 'ignoring initialpose: position (nan, 10.0, 0.0) is not '
+                     'finite; the robot stays where it is')
+    assert moving(probe)
+    assert spin_until(probe.node, lambda: probe.states[-1][2]['goal'].startswith(
+        '45.000 15.000'), 3.0)
+
+
+def test_goal_off_the_map_or_inside_an_obstacle_is_refused(system):
+    stack, probe, geometry = system
+    restart_run(probe, geometry, boxes=[[30.0, 2.0, 31.9, 5.9]])
+    probe.send_goal(100.0, 100.0)
+    assert waits_for(stack, 'planner', 'ignoring goal: goal (100.000, 100.000) is off the map')
+    probe.send_goal(30.5, 3.5)
+    assert waits_for(stack, 'planner', 'ignoring goal: goal (30.500, 3.500) is inside an '
+                     'obstacle')
+    assert moving(probe), 'the robot should go on to the last good goal'
+    assert spin_until(probe.node, lambda: probe.states[-1][2]['goal'].startswith(
+        '45.000 15.000'), 3.0)
+
+
+def test_unreachable_goal_stops_the_robot(system):
+    stack, probe, geometry = system
+    ring = [[36.0, 21.0, 44.9, 21.9], [36.0, 28.0, 44.9, 28.9], [36.0, 21.0, 36.9, 28.9],
+            [44.0, 21.0, 44.9, 28.9]]  # walls round the cells 37..43 x 22..27
+    # A fresh planner: the landscape of an earlier goal decays but stays positive (log domain),
+    # so after a reachable goal the planner would not find the next one unreachable (core).
+    stack.stop('planner')
+    stack.start('planner')
+    probe.obstacles_pub.publish(boxes_msg(geometry, ring, probe.node))
+    probe.place(*START)
+    probe.wait_for_subscribers(probe.goal_pub)
+    assert probe.wait_for_state('waiting for goal', 20.0), probe.state
+    probe.send_goal(40.5, 24.5)
+    assert probe.wait_for_state('unreachable', 30.0), probe.state
+    assert waits_for(stack, 'planner', 'goal unreachable: the settled landscape has no activity'
+                     ' around the robot')
+    assert not moving(probe, 1.0)
+    assert all(v == 0.0 for _, v, _ in probe.cmd_vel[-10:])
+    assert not probe.collided
+
+
+def test_lost_peers_stop_the_robot(system):
+    stack, probe, geometry = system
+    restart_run(probe, geometry)
+    # a controller killed without its last command: the simulator stops on the stale cmd_vel
+    since = len(stack.log('simulator'))
+    stack.stop('controller', signal.SIGKILL)
+    assert waits_for(stack, 'simulator', 'cmd_vel is stale: the robot stops', since=since)
+    spin_for(probe.node, 0.5)
+    assert not moving(probe)
+    assert probe.odom[-1][4] == 0.0
+    stack.start('controller')
+    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
+    # a controller stopped with Ctrl-C: its last command is a zero Twist
+    assert stack.stop('controller') == 0
+    spin_for(probe.node, 1.0)
+    assert probe.cmd_vel[-1][1:] == (0.0, 0.0), probe.cmd_vel[-5:]
+    stack.start('controller')
+    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
+    # no odometry any more: the controller stops the robot
+    assert spin_until(probe.node, lambda: probe.cmd_vel and probe.cmd_vel[-1][1] != 0.0, 5.0)
+    since = len(stack.log('controller'))
+    stack.stop('simulator')
+    assert waits_for(stack, 'controller', 'odometry is stale: stopping', since=since)
+    stopped = time.monotonic()
+    assert spin_until(probe.node, lambda: probe.cmd_vel[-1][0] > stopped + 0.2, 5.0)
+    assert probe.cmd_vel[-1][1:] == (0.0, 0.0)
+    stack.start('simulator')

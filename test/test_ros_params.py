@@ -1,0 +1,149 @@
+"""
+Parameters: the shipped file loads into every node; out-of-range values are refused.
+
+At start-up (``-p``) a bad value stops the node with the reason; at run time the set-parameters
+service refuses it with the reason, and refuses to change a read-only parameter. The names each
+node declares are exactly those of its section in config/neurodyn_nav.yaml, and the headless
+runner's ``load_params`` accepts the file (``NODE_ONLY`` in sync).
+"""
+
+from dataclasses import fields
+import math
+
+from neurodyn_nav.config import FIELD_NAMES, load_params, NODE_ONLY
+from neurodyn_nav.core.robot import CarParams
+from neurodyn_nav.core.tracking import TrackingParams
+from neurodyn_nav.ros.params import read_params_file
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+import rclpy
+from rclpy.parameter import Parameter as RclpyParameter
+from ros_nav import PARAMS, SCENARIOS, spin_until, start_node
+from ros_util import start, stop
+
+#: Parameters every rclpy node of Jazzy declares itself.
+BUILT_IN = {'use_sim_time', 'start_type_description_service'}
+
+
+@pytest.fixture(scope='module')
+def node():
+    rclpy.init()
+    client_node = rclpy.create_node('params_test')
+    yield client_node
+    client_node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def call(node, service_type, name, request, timeout=20.0):
+    client = node.create_client(service_type, name)
+    assert client.wait_for_service(timeout_sec=timeout), f'no service {name}'
+    future = client.call_async(request)
+    assert spin_until(node, future.done, timeout)
+    node.destroy_client(client)
+    return future.result()
+
+
+def get(node, target, names):
+    request = GetParameters.Request(names=list(names))
+    response = call(node, GetParameters, f'/{target}/get_parameters', request)
+    return [RclpyParameter.from_parameter_msg(Parameter(name=n, value=v)).value
+            for n, v in zip(names, response.values)]
+
+
+def set_one(node, target, name, value):
+    if isinstance(value, bool):
+        msg = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    elif isinstance(value, int):
+        msg = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    else:
+        msg = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=msg)])
+    return call(node, SetParameters, f'/{target}/set_parameters', request).results[0]
+
+
+def test_the_parameter_file_loads_into_every_node(node):
+    spec = read_params_file(PARAMS)
+    load_params(PARAMS)  # the headless runner accepts the same file
+    processes = {name: start_node(name, {}) for name in ('planner', 'controller', 'simulator')}
+    processes['scenario'] = start('scenario', SCENARIOS / 'study41_free.yaml', '--ros-args',
+                                  '--params-file', PARAMS, '-p', 'timeout:=60.0')
+    try:
+        for exe, target in (('planner', 'neural_field_planner'),
+                            ('controller', 'tracking_controller'),
+                            ('simulator', 'robot_simulator'), ('scenario', 'scenario_driver')):
+            names = sorted(spec[target])
+            values = get(node, target, names)
+            for name, value in zip(names, values):
+                expected = spec[target][name]
+                if name == 'timeout':
+                    expected = 60.0
+                if name == 'scenario_file':
+                    assert value.endswith('study41_free.yaml')
+                elif isinstance(expected, float):
+                    assert math.isclose(value, expected, rel_tol=1e-12), (target, name, value)
+                else:
+                    assert value == expected, (target, name, value)
+    finally:
+        for process in processes.values():
+            stop(process)
+
+
+def test_out_of_range_values_stop_a_node_at_start_with_the_reason():
+    cases = [
+        ('planner', {'A': -1.0}, 'Parameter A out of range'),
+        ('planner', {'headings': 2}, 'Parameter headings out of range'),
+        ('controller', {'kind': 'fuzzy'}, 'kind must be one of neural, conventional'),
+        ('controller', {'v_d': 0.0}, 'Parameter v_d out of range'),
+        ('simulator', {'rate': -5.0}, 'Parameter rate out of range'),
+    ]
+    for exe, values, reason in cases:
+        process = start_node(exe, {
+            {'planner': 'neural_field_planner', 'controller': 'tracking_controller',
+             'simulator': 'robot_simulator'}[exe]: values})
+        code = process.wait(timeout=30.0)
+        output = process.stdout.read()
+        assert code == 2, (exe, values, output)
+        assert reason in output, output
+
+
+def test_out_of_range_and_read_only_values_are_refused_at_run_time(node):
+    process = start_node('planner', {})
+    try:
+        result = set_one(node, 'neural_field_planner', 'updates_per_cycle', 0)
+        assert not result.successful
+        assert 'Parameter updates_per_cycle out of range' in result.reason
+        result = set_one(node, 'neural_field_planner', 'A', 5.0)
+        assert not result.successful and 'read-only' in result.reason
+        result = set_one(node, 'neural_field_planner', 'goal_tolerance', math.nan)
+        assert not result.successful and 'out of range' in result.reason
+        result = set_one(node, 'neural_field_planner', 'horizon', 20)
+        assert result.successful, result.reason
+        assert get(node, 'neural_field_planner', ['horizon', 'A']) == [20, 10.0]
+    finally:
+        stop(process)
+
+
+def test_declared_names_match_the_file_and_node_only(node):
+    from neurodyn_nav.ros.controller_node import ControllerNode
+    from neurodyn_nav.ros.planner_node import PlannerNode
+    from neurodyn_nav.ros.scenario_node import ScenarioDriver
+    from neurodyn_nav.ros.simulator_node import SimulatorNode
+    spec = read_params_file(PARAMS)
+    tracking = {f.name for f in fields(TrackingParams)}
+    car = {f.name for f in fields(CarParams)}
+    core = {'neural_field_planner': set(FIELD_NAMES), 'tracking_controller': tracking | car,
+            'robot_simulator': car, 'scenario_driver': set()}
+    overrides = [RclpyParameter('scenario_file', value=str(SCENARIOS / 'study41_free.yaml'))]
+    for cls, kwargs in ((PlannerNode, {}), (ControllerNode, {}), (SimulatorNode, {}),
+                        (ScenarioDriver, {'parameter_overrides': overrides})):
+        instance = cls(**kwargs)
+        try:
+            name = instance.get_name()
+            declared = set(instance._parameters) - BUILT_IN
+            assert declared == set(spec[name]), (name, declared ^ set(spec[name]))
+            assert declared - core[name] == NODE_ONLY[name] - {'use_sim_time'}, name
+            for parameter in declared:
+                assert instance.describe_parameter(parameter).description, parameter
+        finally:
+            instance.destroy_node()
