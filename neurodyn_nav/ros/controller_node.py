@@ -16,8 +16,6 @@ when odometry is stale, when the end of the plan is reached, and when the node s
 """
 
 import math
-import signal
-import sys
 import time
 
 from geometry_msgs.msg import Twist, Vector3Stamped
@@ -33,12 +31,10 @@ from neurodyn_nav.core.tracking import (
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
+from neurodyn_nav.ros.spin import spin_node
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 
 def declare_tracking(params: ParameterSet) -> dict:
@@ -213,25 +209,7 @@ class ControllerNode(Node):
 
 def main(args=None) -> int:
     """Run the controller node until Ctrl-C or SIGTERM; a zero Twist is its last command."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
-        signal.signal(signum, signal.default_int_handler)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as error:
-        print(f'controller: error: {error}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(ControllerNode, 'controller', args=args)
 
 
 if __name__ == '__main__':

@@ -18,20 +18,18 @@ static map stay obstacles.
 
 import argparse
 import math
-import signal
 import sys
 import time
 
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resample, World
-from neurodyn_nav.ros import convert
+from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 OCCUPIED = 100
@@ -196,9 +194,7 @@ def main(args=None) -> int:
     """Change the obstacle layer once and exit (0 on success)."""
     argv = sys.argv if args is None else args
     options = _parse(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
-        signal.signal(signum, signal.default_int_handler)
+    spin.init(argv)
     node = None
     code = 1
     try:

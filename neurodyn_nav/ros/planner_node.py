@@ -13,8 +13,6 @@ ignored; the planner keeps its last good state.
 """
 
 import math
-import signal
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -26,10 +24,8 @@ from neurodyn_nav.core.world import MapError
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
-import rclpy
-from rclpy.executors import ExternalShutdownException
+from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 
 def _stamp_ns(header) -> int:
@@ -276,24 +272,7 @@ class PlannerNode(Node):
 
 def main(args=None) -> int:
     """Run the planner node until Ctrl-C or SIGTERM."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
-        signal.signal(signum, signal.default_int_handler)
-    node = None
-    code = 0
-    try:
-        node = PlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as error:
-        print(f'planner: error: {error}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(PlannerNode, 'planner', args=args)
 
 
 if __name__ == '__main__':

@@ -18,7 +18,6 @@ exits 0 only when the robot reached the goal without a collision.
 
 import json
 import math
-import signal
 import sys
 import time
 
@@ -27,7 +26,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.core.world import load_map, MapError, World
-from neurodyn_nav.ros import convert
+from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
 import numpy as np
@@ -35,7 +34,6 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Bool
 
@@ -270,9 +268,7 @@ def main(args=None) -> int:
     if len(positional) > 1 or (positional and positional[0] in ('-h', '--help')):
         print('usage: scenario [FILE.yaml] [--ros-args ...]', file=sys.stderr)
         return 2
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
-        signal.signal(signum, signal.default_int_handler)
+    spin.init(argv)
     node = None
     code = 1
     try:

@@ -15,8 +15,6 @@ integrates the car exactly over ``dt = 1 / rate``. A stale ``cmd_vel`` (older th
 """
 
 import math
-import signal
-import sys
 import time
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
@@ -26,10 +24,8 @@ from neurodyn_nav.core.world import MapError
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
-import rclpy
-from rclpy.executors import ExternalShutdownException
+from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool
 
 _STILL = 1e-3  # [m/s] below this |linear.x| the steering angle of a Twist is undefined
@@ -206,24 +202,7 @@ class SimulatorNode(Node):
 
 def main(args=None) -> int:
     """Run the simulator node until Ctrl-C or SIGTERM."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for signum in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored
-        signal.signal(signum, signal.default_int_handler)
-    node = None
-    code = 0
-    try:
-        node = SimulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as error:
-        print(f'simulator: error: {error}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(SimulatorNode, 'simulator', args=args)
 
 
 if __name__ == '__main__':
