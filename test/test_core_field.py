@@ -145,3 +145,25 @@ def test_parameters_are_validated():
         FieldParams.from_dict({'B': 1.0})
     with pytest.raises(ValueError, match='log_domain'):
         FieldParams(log_domain='yes').validate()
+
+
+def test_a_new_unreachable_goal_is_found_although_old_activity_lingers():
+    geometry = GridGeometry(30, 20, 1.0, 0.0, 0.0)
+    walls = np.zeros((20, 30), dtype=bool)
+    walls[5:15, 20] = walls[5:15, 28] = True
+    walls[5, 20:29] = walls[14, 20:29] = True  # a closed box around (24, 10)
+    field = NeuralField(geometry, obstacles=walls)
+    robot = field.neuron_of(3.0, 3.0, 0.0)
+    field.set_target(10.0, 15.0)  # reachable
+    field.update(100)
+    assert field.in_reach(robot) and not field.unreachable_from(robot)
+    field.set_target(24.0, 10.0)  # inside the box: unreachable
+    field.update(60)
+    # the old landscape fades but stays positive in the log domain ...
+    assert field.next_location(robot) is not None and not field.settled
+    # ... yet the reach of the present target has stopped growing without the robot in it
+    assert field.unreachable_from(robot)
+    field.set_obstacles(np.zeros((20, 30), dtype=bool))  # the box opens: reachable again
+    assert not field.unreachable_from(robot)
+    field.update(60)
+    assert field.in_reach(robot) and not field.unreachable_from(robot)

@@ -119,6 +119,8 @@ class NeuralField:
         self.last_delta = math.inf
         self.last_new_positive = 0
         self._lookup = [list(self.lattice.motions(k)) for k in range(self.n_theta)]
+        self._reach = np.zeros(padded, dtype=bool)  # support of the present target's activity
+        self._reach_growing = False
         if obstacles is not None:
             self.set_obstacles(obstacles)
 
@@ -137,7 +139,10 @@ class NeuralField:
             rows = np.flatnonzero(diff.any(axis=1))
             cols = np.flatnonzero(diff.any(axis=0))
             self._mark_dirty(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+        changed = bool(diff.any())
         self._obstacles = mask.copy()
+        if changed:
+            self._reset_reach()
 
     @property
     def obstacles(self):
@@ -200,6 +205,7 @@ class NeuralField:
         self._target = (ks, np.full(ks.shape, iy), np.full(ks.shape, ix))
         self._target_cell = (ix, iy)
         self._mark_target_dirty()
+        self._reset_reach()
 
     def _mark_target_dirty(self):
         if self._target_cell is not None:
@@ -212,6 +218,7 @@ class NeuralField:
         self._target = None
         self._target_cell = None
         self._target_heading = None
+        self._reset_reach()
 
     @property
     def target_cell(self):
@@ -255,8 +262,63 @@ class NeuralField:
                 self._update_log()
             else:
                 self._update_linear()
+            self._grow_reach()
             self.iterations += 1
         self.update_seconds += time.perf_counter() - start
+
+    # ----------------------------------------------------------------------------- reach
+    def _reset_reach(self):
+        """Restart the reach of the present target: its own neurons only (see _grow_reach)."""
+        self._reach[...] = False
+        if self._target is not None:
+            p = self._pad
+            tk, tiy, tix = self._target
+            self._reach[tk, tiy + p, tix + p] = True
+        self._reach_growing = self._target is not None
+
+    def _grow_reach(self):
+        """
+        Grow the reach of the present target by one hop, as its positive activity spreads.
+
+        ``reach`` is the support that the activity fed by the *present* target has: the target
+        neurons, then every free neuron with a neighbour in the reach, one hop per update,
+        exactly as eqn (6) spreads positive activity. It differs from the positive support of
+        the activity itself only by what an old target or an old world left behind, which fades
+        geometrically but, in the log domain, never reaches zero. When the reach stops growing
+        and does not contain the robot, the target is unreachable (docs/planner.md, decision 7).
+        """
+        if not self._reach_growing:
+            return
+        p, g = self._pad, self.geometry
+        old = self._reach
+        new = old.copy()
+        for k in range(self.n_theta):
+            plane = new[k, p:p + g.ny, p:p + g.nx]
+            for _, dx, dy, k2, _ in self._lookup[k]:
+                plane |= old[k2, p + dy:p + dy + g.ny, p + dx:p + dx + g.nx]
+        new[:, p:p + g.ny, p:p + g.nx][:, self._obstacles] = False
+        self._reach_growing = bool((new != old).any())
+        self._reach = new
+
+    def in_reach(self, neuron):
+        """Return True when the present target's activity has reached ``neuron``."""
+        k, iy, ix = neuron
+        return bool(self._reach[k, iy + self._pad, ix + self._pad])
+
+    def unreachable_from(self, neuron):
+        """
+        Return True when the target cannot be reached from ``neuron``.
+
+        The reach of the present target has stopped growing (the network has settled as far as
+        this target's activity goes) and contains neither ``neuron`` nor a free neighbour of it.
+        With no target at all, nothing is reachable.
+        """
+        if self._target is None:
+            return True
+        if self._reach_growing or self.in_reach(neuron):
+            return False
+        return not any(self.in_reach(n) for _, n in self.neighbours(neuron)
+                       if not self._obstacles[n[1], n[2]])
 
     def _update_linear(self):
         E = self.params.E

@@ -223,9 +223,10 @@ class Planner:
         present = self.field.pose_of(self.present)
         if self.field.at_target(self.present) or self.pose_at_goal():
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
+        if self.field.unreachable_from(self.present):
+            return PlanStatus(UNREACHABLE, present=present, plan=(present,), **stats)
         neurons = self.field.rollout(self.present, self.horizon)
         if len(neurons) < 2:
-            state = UNREACHABLE if self.field.settled else WAITING_FOR_ACTIVITY
-            return PlanStatus(state, present=present, plan=(present,), **stats)
+            return PlanStatus(WAITING_FOR_ACTIVITY, present=present, plan=(present,), **stats)
         plan = tuple(self.field.pose_of(n) for n in neurons)
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)

@@ -3,8 +3,8 @@ The headless closed loop shared by the CLI, the benchmarks, the figures and the 
 
 ``tracking='none'``: the robot moves exactly to each command location (eqn 7), one lattice motion
 per step, after ``updates_per_step`` network updates. While no neighbour has positive activity yet
-(the activity front has not reached the robot) the robot waits; once the network has settled with
-still no activity around the robot, the target is reported unreachable.
+(the activity front has not reached the robot) the robot waits; once the activity of the present
+target has stopped spreading without reaching the robot, the target is reported unreachable.
 
 ``tracking='neural'|'conventional'``: see :func:`_run_tracking`; the planner's rollout is the
 controller's desired path, the controller drives the car model, and the car's pose is the
@@ -178,12 +178,12 @@ def _run_lattice(sim, options):
             reached = True
             break
         field.update(options.updates_per_step)
+        if field.unreachable_from(present):
+            unreachable = True
+            break
         nxt = field.next_location(present)
         if nxt is None:
             waits += 1
-            if field.settled:
-                unreachable = True
-                break
             continue
         present = nxt
         neurons.append(present)
