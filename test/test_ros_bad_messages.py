@@ -117,13 +117,23 @@ def test_nan_poses_are_ignored(system):
     stack, probe, geometry = system
     restart_run(probe, geometry)
     nan = float('nan')
-    probe.odom_pub.publish(convert.odom_to_msg(nan, 15.0, 0.0, 1.0, 0.0, frame_id='map',
-                                               child_frame_id='base_link', stamp=probe.stamp()))
+
+    def bad_odom():
+        probe.odom_pub.publish(convert.odom_to_msg(
+            nan, 15.0, 0.0, 1.0, 0.0, frame_id='map', child_frame_id='base_link',
+            stamp=probe.stamp()))
+
+    bad_odom()
     probe.send_goal(nan, 10.0)
     probe.place(nan, 10.0, 0.0)
     assert waits_for(stack, 'planner', 'ignoring odometry: position (nan, 15.0, 0.0) is not '
                      'finite')
-    assert waits_for(stack, 'controller', 'ignoring odometry: position (nan')
+    # one sample can meet a busy machine: publish again (the log is throttled to one per 2 s)
+    for _ in range(5):
+        if waits_for(stack, 'controller', 'ignoring odometry: position (nan', timeout=2.5):
+            break
+        bad_odom()
+    assert waits_for(stack, 'controller', 'ignoring odometry: position (nan', timeout=0.1)
     assert waits_for(stack, 'planner', 'ignoring goal: position (nan, 10.0, 0.0) is not finite')
     assert waits_for(stack, 'simulator', 'ignoring initialpose: position (nan, 10.0, 0.0) is not '
                      'finite; the robot stays where it is')
