@@ -159,18 +159,14 @@ def test_unreachable_goal_stops_the_robot(system):
     stack, probe, geometry = system
     ring = [[36.0, 21.0, 44.9, 21.9], [36.0, 28.0, 44.9, 28.9], [36.0, 21.0, 36.9, 28.9],
             [44.0, 21.0, 44.9, 28.9]]  # walls round the cells 37..43 x 22..27
-    # A fresh planner: the landscape of an earlier goal decays but stays positive (log domain),
-    # so after a reachable goal the planner would not find the next one unreachable (core).
-    stack.stop('planner')
-    stack.start('planner')
+    # The same planner as the earlier, reachable goals: their activity still lingers (it fades
+    # but stays positive in the log domain); the reach of the new goal tells (docs/planner.md).
     probe.obstacles_pub.publish(boxes_msg(geometry, ring, probe.node))
     probe.place(*START)
-    probe.wait_for_subscribers(probe.goal_pub)
-    assert probe.wait_for_state('waiting for goal', 20.0), probe.state
     probe.send_goal(40.5, 24.5)
     assert probe.wait_for_state('unreachable', 30.0), probe.state
-    assert waits_for(stack, 'planner', 'goal unreachable: the settled landscape has no activity'
-                     ' around the robot')
+    assert waits_for(stack, 'planner', 'goal unreachable: the activity of the goal has stopped '
+                     'spreading without reaching the robot')
     assert not moving(probe, 1.0)
     assert all(v == 0.0 for _, v, _ in probe.cmd_vel[-10:])
     assert not probe.collided

@@ -262,8 +262,8 @@ class PlannerNode(Node):
     def _log_state(self, status) -> None:
         log = self.get_logger()
         if status.state == core.UNREACHABLE:
-            log.error('goal unreachable: the settled landscape has no activity around the robot;'
-                      ' the robot stops (empty plan)')
+            log.error('goal unreachable: the activity of the goal has stopped spreading without '
+                      'reaching the robot; the robot stops (empty plan)')
         elif status.state == core.REACHED:
             log.info('goal reached')
         else:
