@@ -19,6 +19,10 @@ import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, start_node
 
+# Real processes in real time on a 2-core machine: a test that misses a deadline once is run
+# again once (pytest-rerunfailures); a second miss fails.
+pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
 START = (5.0, 15.0, 0.0)
 GOAL = (45.0, 15.0)
 

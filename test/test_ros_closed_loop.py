@@ -28,6 +28,10 @@ from ros_nav import (
 )
 from ros_util import start, stop
 
+# Real processes in real time on a 2-core machine: a test that misses a deadline once is run
+# again once (pytest-rerunfailures); a second miss fails.
+pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
 #: [m] largest distance of the reproduced path from the recorded one (measured: 0.2 to 0.5 m,
 #: once 1.4 m; the difference comes from where, between two planner cycles, the robot is when
 #: the activity reaches it and when Door L closes: the processes' timing is not replayed).

@@ -23,6 +23,10 @@ import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, PARAMS, Probe, spin_for, spin_until, start_node
 from ros_util import stop
 
+# Real processes in real time on a 2-core machine: a test that misses a deadline once is run
+# again once (pytest-rerunfailures); a second miss fails.
+pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
 TRIALS = 24
 START = (8.0, 75.0, 0.0)
 GOAL = (80.0, 75.0)

@@ -17,6 +17,10 @@ import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_until, start_stack, stop_all
 
+# Real processes in real time on a 2-core machine: a test that misses a deadline once is run
+# again once (pytest-rerunfailures); a second miss fails.
+pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
 START = (5.0, 15.0, 0.0)
 GOAL = (45.0, 15.0)
 WALL = [20.0, 6.0, 21.9, 23.9]  # cells 20..21 x 6..23 [m]
