@@ -531,9 +531,3 @@ class NeuralField:
             path.append(nxt)
             seen.add(nxt)
         return path
-
-    def has_activity_near(self, neuron):
-        """Return True when ``neuron`` or a free neighbour of it has positive activity."""
-        if self._value(*neuron) > -math.inf:
-            return True
-        return self.next_location(neuron) is not None

@@ -202,13 +202,6 @@ class Planner:
         return gyaw is None or abs(math.remainder(yaw - gyaw, 2 * math.pi)) <= \
             self.goal_yaw_tolerance
 
-    def advance(self):
-        """Move the present location to the command location (lattice-exact motion)."""
-        nxt = self.field.next_location(self.present)
-        if nxt is not None:
-            self.present = nxt
-        return nxt
-
     # ----------------------------------------------------------------------------- cycle
     def cycle(self, updates=1):
         """Run ``updates`` network updates and read out the command location and the plan."""
