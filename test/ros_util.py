@@ -1,53 +1,10 @@
 """Helpers for tests that start real node processes from the colcon install tree."""
 
 import os
-import pathlib
 import subprocess
-import sys
 
-PACKAGE = 'neurodyn_nav'
-
-_MODULES = {
-    'planner': 'neurodyn_nav.ros.planner_node',
-    'controller': 'neurodyn_nav.ros.controller_node',
-    'simulator': 'neurodyn_nav.ros.simulator_node',
-    'scenario': 'neurodyn_nav.ros.scenario_node',
-    'obstacles': 'neurodyn_nav.ros.obstacles',
-    'record': 'neurodyn_nav.bag.record',
-    'replay': 'neurodyn_nav.bag.replay',
-    'neurodyn-nav': 'neurodyn_nav.cli',
-}
-
-
-def install_prefix():
-    """Return the install prefix of this package (from AMENT_PREFIX_PATH), or None."""
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and (pathlib.Path(prefix) / 'lib' / PACKAGE).is_dir():
-            return pathlib.Path(prefix)
-    return None
-
-
-def executable(name):
-    """
-    Return the argv prefix that runs executable ``name``.
-
-    Under ``colcon test`` this is the console script in ``install/<pkg>/lib/<pkg>/`` (what
-    ``ros2 run`` starts); a bare ``pytest`` in the source tree falls back to ``python -m``.
-    """
-    prefix = install_prefix()
-    if prefix is not None:
-        path = prefix / 'lib' / PACKAGE / name
-        if path.is_file():
-            return [str(path)]
-    return [sys.executable, '-m', _MODULES[name]]
-
-
-def share_dir():
-    """Return the package's share directory (install tree), else the source tree's root."""
-    prefix = install_prefix()
-    if prefix is not None and (prefix / 'share' / PACKAGE).is_dir():
-        return prefix / 'share' / PACKAGE
-    return pathlib.Path(__file__).resolve().parent.parent
+# One lookup of executables and shared files for the demo launcher and the tests.
+from neurodyn_nav.ros.system import executable, install_prefix, share_dir  # noqa: E402, F401
 
 
 def start(name, *args, **kwargs):

@@ -29,6 +29,7 @@ _MODULES = {
     'obstacles': 'neurodyn_nav.ros.obstacles',
     'record': 'neurodyn_nav.bag.record',
     'replay': 'neurodyn_nav.bag.replay',
+    'neurodyn-nav': 'neurodyn_nav.cli',
 }
 
 
