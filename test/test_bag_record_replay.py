@@ -20,6 +20,7 @@ import pytest
 import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_nav import spin_for, spin_until
 from ros_util import executable, start, stop
 from std_msgs.msg import UInt32
 from test_bag_report import grid_msg, odom_msg, write_bag
@@ -39,20 +40,6 @@ def node():
     yield test_node
     test_node.destroy_node()
     rclpy.try_shutdown()
-
-
-def spin_until(node, predicate, timeout: float) -> bool:
-    """Spin ``node`` until ``predicate()`` holds or ``timeout`` seconds pass; return it."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        rclpy.spin_once(node, timeout_sec=0.01)
-    return True
-
-
-def spin_for(node, seconds: float) -> None:
-    spin_until(node, lambda: False, seconds)
 
 
 def wait_for_recorder(publisher, process, timeout: float = 30.0) -> None:
