@@ -198,10 +198,10 @@ class ControllerNode(Node):
             self._controller.reset()
 
     def shutdown(self) -> None:
-        """Publish the final zero Twist (three times, 20 ms apart) and wait for the acks."""
+        """Publish the final zero Twist (for 0.2 s, every 20 ms) and wait for the acks."""
         if not self.context.ok():
             return
-        for _ in range(3):
+        for _ in range(10):
             self._cmd_pub.publish(Twist())
             time.sleep(0.02)
         self._cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
