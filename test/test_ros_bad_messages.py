@@ -98,6 +98,35 @@ def restart_run(probe, geometry, goal=GOAL, boxes=()):
     assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 20.0), probe.state
 
 
+def test_lost_peers_stop_the_robot(system):
+    stack, probe, geometry = system
+    restart_run(probe, geometry)
+    # a controller killed without its last command: the simulator stops on the stale cmd_vel
+    since = len(stack.log('simulator'))
+    stack.stop('controller', signal.SIGKILL)
+    assert waits_for(stack, 'simulator', 'cmd_vel is stale: the robot stops', since=since)
+    spin_for(probe.node, 0.5)
+    assert not moving(probe)
+    assert probe.odom[-1][4] == 0.0
+    stack.start('controller')
+    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
+    # a controller stopped with Ctrl-C: its last command is a zero Twist
+    assert stack.stop('controller') == 0
+    spin_for(probe.node, 1.0)
+    assert probe.cmd_vel[-1][1:] == (0.0, 0.0), probe.cmd_vel[-5:]
+    stack.start('controller')
+    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
+    # no odometry any more: the controller stops the robot
+    assert spin_until(probe.node, lambda: probe.cmd_vel and probe.cmd_vel[-1][1] != 0.0, 5.0)
+    since = len(stack.log('controller'))
+    stack.stop('simulator')
+    assert waits_for(stack, 'controller', 'odometry is stale: stopping', since=since)
+    stopped = time.monotonic()
+    assert spin_until(probe.node, lambda: probe.cmd_vel[-1][0] > stopped + 0.2, 5.0)
+    assert probe.cmd_vel[-1][1:] == (0.0, 0.0)
+    stack.start('simulator')
+
+
 def test_grid_with_wrong_data_length_is_ignored(system):
     stack, probe, geometry = system
     restart_run(probe, geometry)
@@ -179,32 +208,3 @@ def test_unreachable_goal_stops_the_robot(system):
     stack.start('planner')
     probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
     assert probe.wait_for_state('waiting for goal', 20.0), probe.state
-
-
-def test_lost_peers_stop_the_robot(system):
-    stack, probe, geometry = system
-    restart_run(probe, geometry)
-    # a controller killed without its last command: the simulator stops on the stale cmd_vel
-    since = len(stack.log('simulator'))
-    stack.stop('controller', signal.SIGKILL)
-    assert waits_for(stack, 'simulator', 'cmd_vel is stale: the robot stops', since=since)
-    spin_for(probe.node, 0.5)
-    assert not moving(probe)
-    assert probe.odom[-1][4] == 0.0
-    stack.start('controller')
-    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
-    # a controller stopped with Ctrl-C: its last command is a zero Twist
-    assert stack.stop('controller') == 0
-    spin_for(probe.node, 1.0)
-    assert probe.cmd_vel[-1][1:] == (0.0, 0.0), probe.cmd_vel[-5:]
-    stack.start('controller')
-    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
-    # no odometry any more: the controller stops the robot
-    assert spin_until(probe.node, lambda: probe.cmd_vel and probe.cmd_vel[-1][1] != 0.0, 5.0)
-    since = len(stack.log('controller'))
-    stack.stop('simulator')
-    assert waits_for(stack, 'controller', 'odometry is stale: stopping', since=since)
-    stopped = time.monotonic()
-    assert spin_until(probe.node, lambda: probe.cmd_vel[-1][0] > stopped + 0.2, 5.0)
-    assert probe.cmd_vel[-1][1:] == (0.0, 0.0)
-    stack.start('simulator')
