@@ -19,7 +19,6 @@ static map stay obstacles.
 import argparse
 import math
 import sys
-import time
 
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resample, World
@@ -140,21 +139,15 @@ def _parse(argv):
     return options
 
 
-def _spin_until(node, predicate, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return True
-
-
 def _run(node: ObstaclesHelper, options) -> int:
     log = node.get_logger()
     # the map, and the present layer if someone publishes one
-    _spin_until(node, lambda: node.map_geometry is not None and (
-        node.layer is not None or node.other_publishers() == 0), options.wait)
-    _spin_until(node, lambda: node.layer is not None or node.other_publishers() == 0, 0.5)
+    spin.spin_until_stopped(node, until=lambda: node.map_geometry is not None and (
+        node.layer is not None or node.other_publishers() == 0), timeout=options.wait)
+    spin.spin_until_stopped(
+        node, until=lambda: node.layer is not None or node.other_publishers() == 0, timeout=0.5)
+    if spin.stop_requested:
+        return 0
     if node.map_geometry is not None:
         geometry = node.map_geometry
         data = None
@@ -184,9 +177,7 @@ def _run(node: ObstaclesHelper, options) -> int:
     print(f'obstacles: {options.action}: layer of {geometry.nx} x {geometry.ny} cells now has '
           f'{layer.occupied} occupied (was {before}); published to '
           f'{node.count_subscribers(node.publisher.topic_name)} subscriber(s)', flush=True)
-    deadline = time.monotonic() + options.hold
-    while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.1)
+    spin.spin_until_stopped(node, timeout=options.hold)
     return 0
 
 

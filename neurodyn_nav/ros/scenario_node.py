@@ -274,10 +274,11 @@ def main(args=None) -> int:
     try:
         overrides = [Parameter('scenario_file', value=positional[0])] if positional else []
         node = ScenarioDriver(parameter_overrides=overrides)
-        while node.result is None:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        print(json.dumps(node.result), flush=True)
-        code = node.exit_code
+        if spin.spin_until_stopped(node, until=lambda: node.result is not None):
+            print(json.dumps(node.result), flush=True)
+            code = node.exit_code
+        else:
+            code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130
     except ParameterError as error:

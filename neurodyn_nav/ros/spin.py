@@ -1,28 +1,80 @@
-"""The ``main()`` shared by the nodes: init, spin, stop cleanly on Ctrl-C and SIGTERM."""
+"""
+The ``main()`` shared by the nodes: init, spin, stop cleanly on Ctrl-C and SIGTERM.
+
+Ctrl-C and SIGTERM only *request* a stop: the handler sets a flag that the spin loop reads
+between callbacks. Raising ``KeyboardInterrupt`` from the handler (Python's default) is not
+safe with rclpy: the signal can arrive while rclpy converts a received message inside its C++
+extension, where pybind11 turns the exception into ``RuntimeError: Unable to convert call
+argument`` and the node dies with a traceback and exit code 1, skipping its last zero Twist.
+"""
 
 import signal
 import sys
+import time
 
 from neurodyn_nav.ros.params import ParameterError
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+POLL = 0.1  # [s] longest wait in the executor, so a requested stop is seen within it
 
-def init(args=None):
+
+class StopRequest:
+    """Set by SIGINT or SIGTERM (any number of times); read by the spin loops."""
+
+    def __init__(self) -> None:
+        self.signal = None
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+    def __call__(self, signum, frame) -> None:
+        """Signal handler: only record the request (no exception, no I/O)."""
+        self.signal = signum
+
+
+stop_requested = StopRequest()
+
+
+def init(args=None) -> None:
     """
-    Initialise rclpy with Ctrl-C and SIGTERM raising KeyboardInterrupt.
+    Initialise rclpy with Ctrl-C and SIGTERM setting :data:`stop_requested`.
 
-    rclpy's own handlers are off, and both signals get Python's default handler back, so that a
-    node started with SIGINT ignored (in the background, under CI) still stops on it, and the
-    ``finally`` of the caller runs (zero Twist, bag closed).
+    rclpy's own handlers are off (they would shut the context down before the controller's last
+    zero Twist), and both signals get our handler, also in a node started with SIGINT ignored
+    (in the background, under CI).
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, signal.default_int_handler)
+        signal.signal(signum, stop_requested)
 
 
-def spin_node(make_node, name, *, args=None):
+def spin_until_stopped(node, *, until=None, timeout: float = None) -> bool:
+    """
+    Spin ``node`` until a stop is requested, ``until()`` is true or ``timeout`` [s] passes.
+
+    :returns: whether ``until()`` became true.
+    :raises ExternalShutdownException: when the context is shut down from elsewhere.
+    """
+    deadline = None if timeout is None else time.monotonic() + timeout
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop_requested:
+            if until is not None and until():
+                return True
+            wait = POLL if deadline is None else min(POLL, deadline - time.monotonic())
+            if wait <= 0.0:
+                break
+            executor.spin_once(timeout_sec=wait)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
+    return False
+
+
+def spin_node(make_node, name, *, args=None) -> int:
     """
     Create a node with ``make_node()`` and spin it until Ctrl-C or SIGTERM; return the exit code.
 
@@ -34,7 +86,7 @@ def spin_node(make_node, name, *, args=None):
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        spin_until_stopped(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as error:
