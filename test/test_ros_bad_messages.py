@@ -91,9 +91,15 @@ def moving(probe, seconds=0.5) -> bool:
 
 def restart_run(probe, geometry, goal=GOAL, boxes=()):
     probe.obstacles_pub.publish(boxes_msg(geometry, list(boxes), probe.node))
-    probe.place(*START)
-    assert spin_until(probe.node, lambda: probe.pose() is not None and math.hypot(
-        probe.pose()[0] - START[0], probe.pose()[1] - START[1]) < 0.05, 10.0)
+    # an initial pose sent before a restarted simulator has matched the probe is lost: resend
+    placed = False
+    for _ in range(10):
+        probe.place(*START)
+        placed = spin_until(probe.node, lambda: probe.pose() is not None and math.hypot(
+            probe.pose()[0] - START[0], probe.pose()[1] - START[1]) < 0.05, 1.0)
+        if placed:
+            break
+    assert placed, 'the simulator did not take the initial pose'
     probe.send_goal(*goal)
     assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 20.0), probe.state
 
@@ -125,6 +131,8 @@ def test_lost_peers_stop_the_robot(system):
     assert spin_until(probe.node, lambda: probe.cmd_vel[-1][0] > stopped + 0.2, 5.0)
     assert probe.cmd_vel[-1][1:] == (0.0, 0.0)
     stack.start('simulator')
+    count = len(probe.odom)
+    assert spin_until(probe.node, lambda: len(probe.odom) > count + 10, 20.0)
 
 
 def test_grid_with_wrong_data_length_is_ignored(system):
