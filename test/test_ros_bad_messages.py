@@ -211,8 +211,6 @@ def test_unreachable_goal_stops_the_robot(system):
     assert not moving(probe, 1.0)
     assert all(v == 0.0 for _, v, _ in probe.cmd_vel[-10:])
     assert not probe.collided
-    # leave a fresh planner to the next test (as each test of this module expects)
-    stack.stop('planner')
-    stack.start('planner')
-    probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
-    assert probe.wait_for_state('waiting for goal', 20.0), probe.state
+    # the same planner goes on: a reachable goal gets the robot moving again
+    restart_run(probe, geometry)
+    assert probe.state == 'planning'
