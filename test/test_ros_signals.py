@@ -14,7 +14,7 @@ import signal
 import subprocess
 import time
 
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import RELIABLE
@@ -33,6 +33,7 @@ def flood():
     node.plan_pub = node.create_publisher(Path, 'plan', RELIABLE)
     node.odom_pub = node.create_publisher(Odometry, 'odom', RELIABLE)
     node.cmd_pub = node.create_publisher(Twist, 'cmd_vel', RELIABLE)
+    node.initial_pub = node.create_publisher(PoseWithCovarianceStamped, 'initialpose', RELIABLE)
     node.received = []  # (v, w) of every cmd_vel from the node under test
     node.create_subscription(Twist, 'cmd_vel', lambda m: node.received.append(
         (m.linear.x, m.angular.z)), RELIABLE)
@@ -56,14 +57,17 @@ def _messages(node):
     return plan, odom, cmd
 
 
-def _stop_while_flooding(node, process, seconds, *, commands):
-    """Flood for ``seconds``, send SIGINT, keep flooding until the process ends."""
+def _stop_while_flooding(node, process, seconds, *, commands, ready=lambda: True):
+    """Flood; ``seconds`` after ``ready()`` send SIGINT; keep flooding until the process ends."""
     plan, odom, cmd = _messages(node)
     signalled = None
-    start = time.monotonic()
+    start = None
+    deadline = time.monotonic() + 20.0
     while process.poll() is None:
         now = time.monotonic()
-        if signalled is None and now - start > seconds:
+        if start is None and (ready() or now > deadline):
+            start = now
+        if signalled is None and start is not None and now - start > seconds:
             process.send_signal(signal.SIGINT)
             signalled = now
         if signalled is not None and now - signalled > 10.0:
@@ -87,15 +91,19 @@ def test_sigint_under_load_stops_cleanly(flood, name):
     for attempt in range(STOPS):
         process = start_node(name, spec, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 20.0
-        topic = {'controller': 'plan', 'planner': 'odom', 'simulator': 'cmd_vel'}[name]
-        publisher = {'plan': flood.plan_pub, 'odom': flood.odom_pub,
-                     'cmd_vel': flood.cmd_pub}[topic]
+        # a topic only the node under test subscribes to (the probe takes cmd_vel itself):
+        # a SIGINT before the node is up would only interrupt Python's imports
+        topic, publisher = {'controller': ('plan', flood.plan_pub),
+                            'planner': ('odom', flood.odom_pub),
+                            'simulator': ('initialpose', flood.initial_pub)}[name]
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             spin_for(flood, 0.05)
         assert publisher.get_subscription_count() > 0, f'{name} did not subscribe to {topic}'
         flood.received.clear()
-        code, output = _stop_while_flooding(flood, process, rng.uniform(0.3, 1.2),
-                                            commands=name == 'simulator')
+        driving = (lambda: any(v != 0.0 for v, _ in flood.received)) if name == 'controller' \
+            else (lambda: True)
+        code, output = _stop_while_flooding(flood, process, rng.uniform(0.0, 1.0),
+                                            commands=name == 'simulator', ready=driving)
         assert code == 0, f'{name}, stop {attempt + 1}: exit code {code}\n{output[-3000:]}'
         assert 'Traceback' not in output, output[-3000:]
         if name == 'controller':
