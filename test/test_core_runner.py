@@ -153,3 +153,22 @@ def test_cli_writes_json_and_png_and_rejects_bad_input(tmp_path):
     done = subprocess.run([sys.executable, '-m', 'neurodyn_nav', 'run', str(bad)],
                           capture_output=True, text=True, env=env)
     assert done.returncode == 2 and 'bad.yaml' in done.stderr and 'Traceback' not in done.stderr
+
+
+def test_decision_17_no_k_turn_hunting_at_the_nodes_planner_rate():
+    """At the planner node's 20 cycles/s, a goal with a heading no longer makes the car hunt."""
+    options = RunOptions(tracking='neural', cycle_period=0.05, cycle_updates=1, max_time=300.0)
+    for name, bound in (('study41_free', 0.75 + 0.5), ('house_door_open', 0.75)):
+        scenario = load_scenario(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
+        result = run(scenario, options=options)
+        x, y, yaw = result['trajectory'][-1][1:4]
+        distance = math.hypot(x - scenario.goal.x, y - scenario.goal.y)
+        goal_yaw = yaw if scenario.goal.yaw is None else scenario.goal.yaw
+        heading_off = abs(math.remainder(yaw - goal_yaw, 2 * math.pi))
+        print(f'{name} at 20 cycles/s: reached {result["reached"]} after {result["time_s"]} s, '
+              f'{distance:.3f} m from the goal, heading off by {heading_off:.3f} rad')
+        assert result['reached'] and not result['collided'], name
+        assert result['time_s'] < 150.0, name  # before decision 17: still hunting at 1080 s
+        # the stop is within the tolerance, or within half a cell of a lattice location that is
+        assert distance <= bound + 1e-9, name
+        assert heading_off <= math.pi / 4 + 1e-9, name

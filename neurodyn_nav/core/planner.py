@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import math
 
 from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
+from neurodyn_nav.core.lattice import MOTION_NAMES
 from neurodyn_nav.core.world import MapError, OccupancyMap, resample, World
 import numpy as np
 
@@ -191,16 +192,41 @@ class Planner:
             self.present = nearest
         return self.present
 
-    def pose_at_goal(self):
-        """Return True when the last tracked pose is within the goal tolerances."""
-        if self.goal is None or self._pose is None or self.goal_tolerance <= 0.0:
-            return False
+    def _within_goal(self, x, y, yaw):
+        """Return True when pose (x, y, yaw) is within the goal tolerances."""
         gx, gy, gyaw = self.goal
-        x, y, yaw = self._pose
         if math.hypot(x - gx, y - gy) > self.goal_tolerance:
             return False
         return gyaw is None or abs(math.remainder(yaw - gyaw, 2 * math.pi)) <= \
             self.goal_yaw_tolerance
+
+    def pose_at_goal(self):
+        """Return True when the last tracked pose is within the goal tolerances."""
+        if self.goal is None or self._pose is None or self.goal_tolerance <= 0.0:
+            return False
+        return self._within_goal(*self._pose)
+
+    def _settles_short(self, neurons, *, near=0.5):
+        """
+        Return True when the robot may stop at the present lattice location (decision 17).
+
+        The present location is within the goal tolerances, the tracked pose is within ``near``
+        cells of it, and the lattice path on from it has a cusp (it changes between forward and
+        backward motions): a car would need a K-turn of several cusps to shift by a cell that
+        the tolerance already accepts, and it may never finish one.
+        """
+        if self.goal_tolerance <= 0.0 or self._pose is None or len(neurons) < 2:
+            return False
+        px, py, pyaw = self.field.pose_of(neurons[0])
+        x, y, _ = self._pose
+        if math.hypot(x - px, y - py) > near * self.field.geometry.resolution or \
+                not self._within_goal(px, py, pyaw):
+            return False
+        directions = set()
+        for a, b in zip(neurons, neurons[1:]):
+            slot = next(slot for slot, n in self.field.neighbours(a) if n == b)
+            directions.add(MOTION_NAMES[slot].split('-')[0])
+        return len(directions) > 1
 
     # ----------------------------------------------------------------------------- cycle
     def cycle(self, updates=1):
@@ -221,5 +247,7 @@ class Planner:
         neurons = self.field.rollout(self.present, self.horizon)
         if len(neurons) < 2:
             return PlanStatus(WAITING_FOR_ACTIVITY, present=present, plan=(present,), **stats)
+        if self._settles_short(neurons):
+            return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
         plan = tuple(self.field.pose_of(n) for n in neurons)
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
