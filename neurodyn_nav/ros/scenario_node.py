@@ -10,10 +10,11 @@ robot's odometry: boxes added to or removed from the dynamic layer (the whole la
 again), a new goal. ``after_steps`` counts the cells the robot has entered since the start.
 
 It ends when the robot is within ``goal_tolerance`` of the goal (and ``goal_yaw_tolerance`` of its
-heading, if it has one), when the robot collides (it enters an obstacle cell by its own check or
-``collision`` says so) or when it times out (``timeout``, or the scenario's ``max_steps``). It then
-prints a one-line JSON summary (``reached``, ``collided``, ``time_s``, ``path_length``, ...) and
-exits 0 only when the robot reached the goal without a collision.
+heading, if it has one) or the planner reports this goal reached, when the robot collides (it
+enters an obstacle cell by its own check or ``collision`` says so) or when it times out
+(``timeout``, or the scenario's ``max_steps``). It then prints a one-line JSON summary
+(``reached``, ``collided``, ``time_s``, ``path_length``, ``goal_distance``, ...) and exits 0 only
+when the robot reached the goal without a collision.
 """
 
 import json
@@ -137,8 +138,22 @@ class ScenarioDriver(Node):
 
     # ------------------------------------------------------------------------------- inputs
     def _on_status(self, msg: DiagnosticArray) -> None:
-        if msg.status:
-            self._planner_state = msg.status[0].message
+        if not msg.status:
+            return
+        status = msg.status[0]
+        self._planner_state = status.message
+        if status.message != 'reached' or self._phase != 'running' or self._odom is None:
+            return
+        # the planner's own test (docs/planner.md, decision 17), for this driver's goal
+        values = {item.key: item.value for item in status.values}
+        try:
+            gx, gy = (float(v) for v in values.get('goal', '').split()[:2])
+        except ValueError:
+            return
+        if math.hypot(gx - self._goal.x, gy - self._goal.y) <= 1e-3:
+            x, y, _ = self._odom
+            self._finish(reached=True, collided=False, why='the planner reports the goal reached '
+                         f'({math.hypot(x - gx, y - gy):.2f} m from it)')
 
     def _on_collision(self, msg: Bool) -> None:
         if msg.data and self._phase == 'running':
@@ -250,6 +265,8 @@ class ScenarioDriver(Node):
             'path_length': round(self._length, 3), 'steps': self._steps,
             'events_fired': self._fired,
             'final_pose': None if odom is None else [round(v, 3) for v in odom],
+            'goal_distance': None if odom is None else round(
+                math.hypot(odom[0] - self._goal.x, odom[1] - self._goal.y), 3),
             'goal': [self._goal.x, self._goal.y, self._goal.yaw],
         }
         (self.get_logger().info if reached else self.get_logger().error)(f'run ended: {why}')
