@@ -41,7 +41,9 @@ def quaternion_to_yaw(q) -> float:
     """
     Return the yaw [rad] of quaternion ``q``, or None for the all-zero quaternion.
 
-    The all-zero quaternion (not a rotation) is this package's "any heading" (goal_pose).
+    The all-zero quaternion (not a rotation) is this package's "any heading" (goal_pose). A
+    quaternion that is not of unit length (``{z: 1, w: 1}`` typed by hand) gives the yaw of its
+    normalised rotation, as tf2 does.
 
     :raises ValueError: if a component is not finite.
     """
@@ -50,7 +52,8 @@ def quaternion_to_yaw(q) -> float:
         raise ValueError(f'orientation has a non-finite component {values}')
     if not any(values):
         return None
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y),
+                      q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z)
 
 
 def pose_from_msg(pose) -> tuple:
