@@ -12,9 +12,11 @@ import math
 import signal
 import time
 
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import load_map
 from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.convert import RELIABLE
 import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, start_node
@@ -39,9 +41,16 @@ class Stack:
         for name in ('simulator', 'controller', 'planner'):
             self.start(name)
 
-    def start(self, name: str) -> None:
-        self.logs[name] = open(self.folder / f'{name}.log', 'a')
+    def start(self, name: str, timeout: float = 20.0) -> None:
+        """Start node ``name`` and wait for its first log line (its node exists by then)."""
+        path = self.folder / f'{name}.log'
+        before = path.stat().st_size if path.exists() else 0
+        self.logs[name] = open(path, 'a')
         self.processes[name] = start_node(name, self.spec, stdout=self.logs[name])
+        # one node at a time: its DDS participant is up before the next one starts
+        deadline = time.monotonic() + timeout
+        while path.stat().st_size == before and time.monotonic() < deadline:
+            time.sleep(0.05)
 
     def log(self, name: str) -> str:
         return (self.folder / f'{name}.log').read_text()
@@ -53,20 +62,43 @@ class Stack:
         self.logs[name].close()
         return process.returncode
 
+    def stop_all(self) -> None:
+        for name in list(self.processes):
+            self.stop(name)
+
+
+def _loop_closes(probe, geometry) -> bool:
+    """Return True when the probe sees the robot driven by the controller towards GOAL."""
+    probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
+    probe.place(*START)
+    spin_for(probe.node, 0.5)
+    probe.send_goal(*GOAL)
+    return spin_until(probe.node, lambda: probe.pose() is not None and probe.cmd_vel and
+                      probe.pose()[0] > START[0] + 1.0, 20.0)
+
 
 @pytest.fixture(scope='module')
 def system(tmp_path_factory):
     rclpy.init()
-    stack = Stack(tmp_path_factory.mktemp('bad'))
     probe = Probe('bad_probe')
     geometry = load_map(MAPS / 'open_50x30.yaml').geometry
     probe.map_pub.publish(map_msg('open_50x30', probe.node))
     probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
-    probe.wait_for_subscribers(probe.goal_pub)
-    probe.wait_for_subscribers(probe.initial_pub)
+    # The tests are about the nodes, not about discovery: on this machine a DDS link between two
+    # participants of the loop is, now and then, never established (docs/ros.md, "The node
+    # tests"). A stack whose loop does not close within 20 s is replaced, at most twice.
+    for attempt in range(3):
+        stack = Stack(tmp_path_factory.mktemp('bad'))
+        probe.wait_for_subscribers(probe.goal_pub)
+        probe.wait_for_subscribers(probe.initial_pub)
+        if _loop_closes(probe, geometry):
+            break
+        print(f'bad-messages stack {attempt + 1}: the loop did not close; a new stack')
+        stack.stop_all()
+    else:
+        pytest.fail('three stacks in a row did not close the loop (DDS links missing)')
     yield stack, probe, geometry
-    for name in list(stack.processes):
-        stack.stop(name)
+    stack.stop_all()
     probe.destroy()
     rclpy.try_shutdown()
 
@@ -107,19 +139,31 @@ def restart_run(probe, geometry, goal=GOAL, boxes=()):
 def test_lost_peers_stop_the_robot(system):
     stack, probe, geometry = system
     restart_run(probe, geometry)
-    # a controller killed without its last command: the simulator stops on the stale cmd_vel
-    since = len(stack.log('simulator'))
-    stack.stop('controller', signal.SIGKILL)
-    assert waits_for(stack, 'simulator', 'cmd_vel is stale: the robot stops', since=since)
-    spin_for(probe.node, 0.5)
-    assert not moving(probe)
-    assert probe.odom[-1][4] == 0.0
-    stack.start('controller')
-    assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
     # a controller stopped with Ctrl-C: its last command is a zero Twist
     assert stack.stop('controller') == 0
     spin_for(probe.node, 1.0)
     assert probe.cmd_vel[-1][1:] == (0.0, 0.0), probe.cmd_vel[-5:]
+    # a controller lost without a last command: the simulator stops on the stale cmd_vel. The
+    # probe plays that controller and falls silent. (Killing a node with SIGKILL does the same,
+    # but Fast DDS 2.14's shared-memory transport can keep a killed process's port half alive,
+    # so that later processes of this machine stop exchanging a topic: eProsima/Fast-DDS#5053,
+    # #5469, ros2/rmw_fastrtps#812. It broke the simulator's cmd_vel in later runs here.)
+    driver = probe.node.create_publisher(Twist, 'cmd_vel', RELIABLE)
+    forward = Twist()
+    forward.linear.x = 1.0
+    began = time.monotonic()
+    # 2.5 s at least: the simulator's stale warning is throttled to one per 2 s
+    while time.monotonic() < began + 2.5 or (
+            probe.odom[-1][4] == 0.0 and time.monotonic() < began + 10.0):
+        driver.publish(forward)
+        spin_for(probe.node, 0.02)
+    assert probe.odom[-1][4] != 0.0, 'the simulator should follow the cmd_vel of the probe'
+    since = len(stack.log('simulator'))
+    probe.node.destroy_publisher(driver)
+    assert waits_for(stack, 'simulator', 'cmd_vel is stale: the robot stops', since=since)
+    spin_for(probe.node, 0.5)
+    assert not moving(probe)
+    assert probe.odom[-1][4] == 0.0
     stack.start('controller')
     assert spin_until(probe.node, lambda: probe.odom[-1][4] != 0.0, 20.0)
     # no odometry any more: the controller stops the robot
