@@ -68,6 +68,7 @@ tracking_controller:
     frame_id: map
     odom_timeout: 0.5         # [s] older odometry: zero Twist
     plan_timeout: 1.0         # [s] older plan: zero Twist
+    stop_hold: 1.0            # [s] zero Twist repeated this long after a stop, then silence
 
 robot_simulator:
   ros__parameters:

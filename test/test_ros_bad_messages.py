@@ -255,6 +255,11 @@ def test_unreachable_goal_stops_the_robot(system):
     assert not moving(probe, 1.0)
     assert all(v == 0.0 for _, v, _ in probe.cmd_vel[-10:])
     assert not probe.collided
+    # stop_hold (1 s) after the stop the controller falls silent, so that teleop can take over
+    spin_for(probe.node, 1.0)
+    count = len(probe.cmd_vel)
+    spin_for(probe.node, 1.0)
+    assert len(probe.cmd_vel) == count, probe.cmd_vel[count:count + 5]
     # the same planner goes on: a reachable goal gets the robot moving again
     restart_run(probe, geometry)
     assert probe.state == 'planning'

@@ -103,6 +103,11 @@ class ControllerNode(Node):
         self._plan_timeout = params.declare(
             'plan_timeout', 1.0, 'a plan older than this is stale: stop [s]', low=1e-3,
             high=BIG, read_only=False, on_change=lambda v: setattr(self, '_plan_timeout', v))
+        self._stop_hold = params.declare(
+            'stop_hold', 1.0, 'after a stop the zero Twist goes out every period for this long, '
+            'then the controller is silent until it drives again, so that a twist mux or teleop '
+            'can take over [s]', low=0.0, high=BIG, read_only=False,
+            on_change=lambda v: setattr(self, '_stop_hold', v))
         try:
             self._car = CarParams(**car)
             self._controller = TrackingController(TrackingParams(**tracking), self._car)
@@ -114,6 +119,7 @@ class ControllerNode(Node):
         self._plan = None  # (N, 3) poses, or None
         self._plan_time = -math.inf
         self._stopped = True
+        self._stopped_at = time.monotonic()  # [s] monotonic time of the last stop
         self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', RELIABLE)
         self._steer_pub = self.create_publisher(Vector3Stamped, 'steering_rate', RELIABLE)
         self._error_pub = self.create_publisher(Vector3Stamped, 'tracking_error', RELIABLE)
@@ -189,13 +195,17 @@ class ControllerNode(Node):
         """
         Publish a zero Twist and reset the steering state and the additive states.
 
-        A zero Twist goes out on every call (a lost one is repeated next period).
+        The zero Twist goes out on every call for ``stop_hold`` seconds after the stop (a lost
+        one is repeated next period), then no more until the controller drives again: the
+        simulator (or a robot base) stops on the stale cmd_vel anyway.
         """
-        self._cmd_pub.publish(Twist())
         if not self._stopped:
             self._stopped = True
+            self._stopped_at = time.monotonic()
             self._phi = 0.0
             self._controller.reset()
+        if time.monotonic() - self._stopped_at <= self._stop_hold:
+            self._cmd_pub.publish(Twist())
 
     def shutdown(self) -> None:
         """Publish the final zero Twist (for 0.2 s, every 20 ms) and wait for the acks."""
