@@ -17,6 +17,7 @@ from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import load_map
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import RELIABLE
+from neurodyn_nav.ros.system import wait_for_log
 import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, start_node
@@ -48,9 +49,7 @@ class Stack:
         self.logs[name] = open(path, 'a')
         self.processes[name] = start_node(name, self.spec, stdout=self.logs[name])
         # one node at a time: its DDS participant is up before the next one starts
-        deadline = time.monotonic() + timeout
-        while path.stat().st_size == before and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for_log(path, self.processes[name], since=before, timeout=timeout)
 
     def log(self, name: str) -> str:
         return (self.folder / f'{name}.log').read_text()

@@ -66,6 +66,20 @@ def ros_environment() -> dict:
     return env
 
 
+def wait_for_log(path: pathlib.Path, process, *, since: int = 0,
+                 timeout: float = 20.0) -> None:
+    """
+    Wait until ``process`` has logged past byte ``since`` of ``path`` (its node exists), or ended.
+
+    The nodes start one after another: when their DDS participants came up together, a link
+    between two of them was, now and then, never established (docs/ros.md, "The node tests").
+    """
+    deadline = time.monotonic() + timeout
+    while path.stat().st_size <= since and process.poll() is None and \
+            time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
 class System:
     """The processes of one run; use as a context manager (stops everything on exit)."""
 
@@ -104,28 +118,15 @@ class System:
         if self.bag is not None:
             self._spawn('record', ['-o', self.bag])
         for name in ('simulator', 'controller', 'planner'):
-            self._wait_for_first_line(
-                self._spawn(name, node_arguments(NODES[name], self.params_file, self.overrides)))
+            process = self._spawn(name, node_arguments(NODES[name], self.params_file,
+                                                       self.overrides))
+            wait_for_log(pathlib.Path(process.log.name), process)
         if self.bag is not None:
             time.sleep(0.5)  # the recorder sees the nodes' publishers before the map goes out
         driver = self._spawn('scenario', [self.scenario] + node_arguments(
             NODES['scenario'], self.params_file, self.overrides), pipe=True)
         self._reader = threading.Thread(target=self._read_driver, args=(driver,), daemon=True)
         self._reader.start()
-
-    @staticmethod
-    def _wait_for_first_line(process, timeout: float = 20.0) -> None:
-        """
-        Wait until ``process`` has logged its first line (its node exists), or ended.
-
-        The nodes start one after another: when their DDS participants came up together, a link
-        between two of them was, now and then, never established (docs/ros.md, "The node tests").
-        """
-        path = pathlib.Path(process.log.name)
-        deadline = time.monotonic() + timeout
-        while path.stat().st_size == 0 and process.poll() is None and \
-                time.monotonic() < deadline:
-            time.sleep(0.05)
 
     def _read_driver(self, process) -> None:
         for line in process.stdout:
