@@ -23,6 +23,9 @@ setup(
         ('share/' + package_name + '/config/scenarios', _files('config/scenarios/*.yaml')),
         ('share/' + package_name + '/config/maps',
          _files('config/maps/*.yaml') + _files('config/maps/*.pgm') + _files('config/maps/*.png')),
+        ('share/' + package_name + '/config/maps/nav2',
+         _files('config/maps/nav2/*.yaml') + _files('config/maps/nav2/*.pgm')
+         + _files('config/maps/nav2/*.md')),
         ('share/' + package_name + '/launch', _files('launch/*.launch.py')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'matplotlib', 'rosbags'],

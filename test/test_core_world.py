@@ -11,7 +11,7 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 from docs.make_maps import asymmetric  # noqa: E402, I100
 
-SHARED_MAPS = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'maps'
+NAV2_MAPS = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'maps' / 'nav2'
 
 
 def _write(tmp_path, name, text):
@@ -88,7 +88,7 @@ def test_truncated_and_foreign_images_are_refused(tmp_path):
     ('smoothers_world', (300, 300), (0.0, 0.0)),
 ])
 def test_nav2_maps_load(name, size, origin):
-    grid = load_map(SHARED_MAPS / f'{name}.yaml')
+    grid = load_map(NAV2_MAPS / f'{name}.yaml')
     g = grid.geometry
     assert (g.nx, g.ny) == size and (g.origin_x, g.origin_y) == origin and g.resolution == 0.05
     values = set(np.unique(grid.data).tolist())
@@ -115,8 +115,8 @@ def test_world_layers_boxes_inflation_and_resample():
 
 
 def test_planner_handles_a_real_nav2_map():
-    from neurodyn_nav.bench import bench_nav2_map
-    figures = bench_nav2_map(SHARED_MAPS / 'tb3_sandbox.yaml')
+    from neurodyn_nav.cli.bench import bench_nav2_map
+    figures = bench_nav2_map(NAV2_MAPS / 'tb3_sandbox.yaml')
     print(f'tb3_sandbox: {figures}')
     assert figures['neurons'] == 384 * 384 * 24
     assert figures['reached_goal'] and figures['hops'] > 50

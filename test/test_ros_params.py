@@ -10,7 +10,7 @@ runner's ``load_params`` accepts the file (``NODE_ONLY`` in sync).
 from dataclasses import fields
 import math
 
-from neurodyn_nav.config import FIELD_NAMES, load_params, NODE_ONLY
+from neurodyn_nav.core.config import FIELD_NAMES, load_params, NODE_ONLY
 from neurodyn_nav.core.robot import CarParams
 from neurodyn_nav.core.tracking import TrackingParams
 from neurodyn_nav.ros.params import read_params_file

@@ -5,7 +5,7 @@ import math
 from neurodyn_nav.core.robot import CarParams, CarState, step
 from neurodyn_nav.core.tracking import error_dynamics, linearised_poles, PathReference, \
     TrackingController, TrackingParams
-from neurodyn_nav.core.tracking_study import lattice_poses, off_path_run, run_study, \
+from neurodyn_nav.figures.study42 import lattice_poses, off_path_run, run_study, \
     simulate, study_path, unconstrained_car
 import numpy as np
 import pytest

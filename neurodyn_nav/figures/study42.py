@@ -17,10 +17,9 @@ import dataclasses
 import math
 from typing import Optional
 
+from neurodyn_nav.core.robot import CarParams, CarState, step
+from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
 import numpy as np
-
-from .robot import CarParams, CarState, step
-from .tracking import tracking_metrics, TrackingController, TrackingParams
 
 #: The 4.2 path: straight (S), left (L) and right (R) lattice motions from (2, 2) heading 0.
 STUDY_MOVES = 'SSSLLLSSSSLLLSSSSSSRRRSSSSSRRRSSS'

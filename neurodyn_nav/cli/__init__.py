@@ -9,10 +9,10 @@ import importlib
 import sys
 
 _COMMANDS = {
-    'run': ('neurodyn_nav.run_cli', 'headless closed loop on a scenario file (JSON + PNG)'),
-    'demo': ('neurodyn_nav.demo', 'the main demo (see README)'),
-    'bench': ('neurodyn_nav.bench', 'planner and controller benchmarks that print figures'),
-    'figures': ('neurodyn_nav.figures', 'write the documentation figures'),
+    'run': ('neurodyn_nav.cli.run', 'headless closed loop on a scenario file (JSON + PNG)'),
+    'demo': ('neurodyn_nav.cli.demo', 'the main demo (see README)'),
+    'bench': ('neurodyn_nav.cli.bench', 'planner and controller benchmarks that print figures'),
+    'figures': ('neurodyn_nav.cli.figures', 'write the documentation figures'),
     'bag-report': ('neurodyn_nav.bag.report', 'summarise and plot a rosbag2 bag (no rclpy)'),
 }
 

@@ -17,6 +17,27 @@ from neurodyn_nav.core.runner import RunOptions
 from neurodyn_nav.core.tracking import TrackingParams
 import yaml
 
+_SOURCE = pathlib.Path(__file__).resolve().parents[2]
+
+
+def share_path(relative):
+    """
+    Return the path of a shipped file (``config/...``): source tree, install share, or ament.
+
+    The source tree is this package's checkout; the install tree keeps the same files under
+    ``share/neurodyn_nav/``.
+    """
+    installed = _SOURCE.parents[2] / 'share' / 'neurodyn_nav'
+    for base in (_SOURCE, installed):
+        if (base / relative).exists():
+            return base / relative
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return pathlib.Path(get_package_share_directory('neurodyn_nav')) / relative
+    except (ImportError, LookupError):
+        return _SOURCE / relative
+
+
 #: ROS parameter name -> FieldParams attribute (the ROS name says what it is to a user).
 FIELD_NAMES = {'headings': 'n_theta', 'A': 'A', 'mu': 'mu', 'r0': 'r0', 'E': 'E', 'dt': 'dt',
                'step_cells': 'step_cells', 'heading_scale': 'heading_scale',

@@ -1,7 +1,7 @@
 """
 Study 4.2 as a figure like the paper's Fig. 4, and its numbers.
 
-``python -m neurodyn_nav.tracking_figure --out DIR`` writes ``DIR/fig4_tracking.png`` (the
+``python -m neurodyn_nav.figures.fig4 --out DIR`` writes ``DIR/fig4_tracking.png`` (the
 project's car) and ``DIR/fig4_tracking_unconstrained.png`` (steering limits that do not bind, as
 in the paper) and prints the tracking and smoothness figures of both controllers, the readings of
 the paper compared, and the off-path convergence. Panels: A the planned and the actual paths,
@@ -13,12 +13,11 @@ import math
 import os
 import sys
 
+from neurodyn_nav.core.robot import CarParams
+from neurodyn_nav.core.tracking import TrackingParams
+from neurodyn_nav.figures.study42 import (
+    off_path_run, reading_comparison, run_study, STUDY_DT, unconstrained_car)
 import numpy as np
-
-from .core.robot import CarParams
-from .core.tracking import TrackingParams
-from .core.tracking_study import off_path_run, reading_comparison, run_study, STUDY_DT, \
-    unconstrained_car
 
 _CARS = {'project': ('fig4_tracking.png', CarParams),
          'unconstrained': ('fig4_tracking_unconstrained.png', unconstrained_car)}

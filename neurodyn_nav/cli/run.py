@@ -5,7 +5,7 @@ import json
 import pathlib
 import sys
 
-from neurodyn_nav.config import load_params
+from neurodyn_nav.core.config import load_params
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.scenario import load_scenario
 
@@ -61,7 +61,7 @@ def main(argv=None):
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(public(result), indent=1))
     if args.plot:
-        from neurodyn_nav.plots import plot_run
+        from neurodyn_nav.figures.draw import plot_run
         plot_run(result, args.plot)
     print(summary(result))
     return 0

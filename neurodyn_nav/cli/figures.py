@@ -12,11 +12,11 @@ import argparse
 import pathlib
 import sys
 
-from neurodyn_nav import tracking_figure
-from neurodyn_nav.bench import _find
+from neurodyn_nav.core.config import share_path
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario
-from neurodyn_nav.plots import draw_path, draw_start_goal, draw_world, plt
+from neurodyn_nav.figures import fig4 as tracking_figure
+from neurodyn_nav.figures.draw import draw_path, draw_start_goal, draw_world, plt
 import numpy as np
 
 
@@ -35,8 +35,8 @@ def _panel(ax, result, label):
 
 def fig3(out):
     """Write study 4.1 (Fig. 3); return the two results."""
-    free = run(load_scenario(_find('config/scenarios/study41_free.yaml')))
-    v = run(load_scenario(_find('config/scenarios/study41_v.yaml')))
+    free = run(load_scenario(share_path('config/scenarios/study41_free.yaml')))
+    v = run(load_scenario(share_path('config/scenarios/study41_v.yaml')))
     fig, axes = plt.subplots(1, 2, figsize=(16, 5.5))
     _panel(axes[0], free, 'A: no obstacles')
     _panel(axes[1], v, 'B: V-shaped obstacles placed suddenly (x: robot there)')
@@ -52,8 +52,9 @@ def fig3(out):
 def fig5(out):
     """Write study 4.3 (Fig. 5) in closed loop with the neural controller; return the results."""
     options = RunOptions(tracking='neural')
-    opened = run(load_scenario(_find('config/scenarios/house_door_open.yaml')), options=options)
-    closed = run(load_scenario(_find('config/scenarios/house_door_closed.yaml')),
+    opened = run(load_scenario(share_path('config/scenarios/house_door_open.yaml')),
+                 options=options)
+    closed = run(load_scenario(share_path('config/scenarios/house_door_closed.yaml')),
                  options=options)
     fig = plt.figure(figsize=(16, 11))
     grid = fig.add_gridspec(2, 2, height_ratios=[3, 1.2])

@@ -13,6 +13,7 @@ import math
 import pathlib
 import time
 
+from neurodyn_nav.core.config import share_path
 from neurodyn_nav.core.field import FieldParams, NeuralField
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.robot import CarParams, CarState
@@ -21,20 +22,6 @@ from neurodyn_nav.core.scenario import load_scenario
 from neurodyn_nav.core.tracking import TrackingController, TrackingParams
 from neurodyn_nav.core.world import load_map
 import numpy as np
-
-_SHARE = pathlib.Path(__file__).resolve().parent.parent
-
-
-def _find(relative):
-    """Locate a shipped file in the source tree or the install tree's share directory."""
-    for base in (_SHARE, _SHARE.parent.parent.parent / 'share' / 'neurodyn_nav'):
-        if (base / relative).exists():
-            return base / relative
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return pathlib.Path(get_package_share_directory('neurodyn_nav')) / relative
-    except (ImportError, LookupError):
-        return _SHARE / relative
 
 
 def full_update_ms(field, *, repeats=5):
@@ -150,7 +137,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog='neurodyn-nav bench', description=__doc__)
     parser.add_argument('--json', metavar='OUT.json', help='also write the figures as JSON')
     parser.add_argument('--maps', metavar='DIR', default=None,
-                        help='folder with the Nav2 maps (default ../shared/maps if present)')
+                        help='folder with the Nav2 maps (default: the shipped config/maps/nav2)')
     parser.add_argument('--quick', action='store_true', help='skip the Nav2 maps')
     args = parser.parse_args(argv)
     out = {'grids': {}, 'scenarios': {}, 'nav2_maps': {}, 'controller_us_per_command': {}}
@@ -160,12 +147,12 @@ def main(argv=None):
             out['grids'][key] = round(bench_grid(nx, ny, log_domain=log), 2)
             print(f'full update {key:>18}: {out["grids"][key]:8.2f} ms', flush=True)
     for name in ('study41_free', 'study41_v', 'house_door_open', 'house_door_closed'):
-        figures = bench_scenario(_find(f'config/scenarios/{name}.yaml'))
+        figures = bench_scenario(share_path(f'config/scenarios/{name}.yaml'))
         out['scenarios'][name] = figures
         print(f'{name:>18}: {figures["updates"]} updates, mean {figures["mean_ms_per_update"]:.2f}'
               f' ms/update (full {figures["full_update_ms"]:.2f} ms), run '
               f'{figures["wall_time_s"]:.2f} s', flush=True)
-    maps = pathlib.Path(args.maps) if args.maps else _SHARE.parent / 'shared' / 'maps'
+    maps = pathlib.Path(args.maps) if args.maps else share_path('config/maps/nav2')
     if not args.quick and maps.is_dir():
         for name in NAV2_MAPS:
             figures = bench_nav2_map(maps / f'{name}.yaml')
