@@ -7,6 +7,9 @@ exit code 1 and without the controller's last zero Twist (about 1 stop in 5 unde
 nodes now only record the request in the handler and leave the spin loop between callbacks
 (:mod:`neurodyn_nav.ros.spin`). Each node here is flooded with the messages it converts (long
 plans, odometry, velocity commands) and stopped with SIGINT at a random moment, several times.
+The recorder, flooded too, closes a complete bag on SIGINT and SIGTERM; the scenario driver,
+the replay and the obstacles helper, which share the nodes' ``main()``
+(:func:`neurodyn_nav.ros.spin.run_main`), stop on either signal with their exit codes.
 """
 
 import random
@@ -16,12 +19,16 @@ import time
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry, Path
+from neurodyn_nav.bag import common
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import RELIABLE
 import numpy as np
 import pytest
 import rclpy
-from ros_nav import overrides, spin_for, start_node
+from ros_nav import overrides, SCENARIOS, spin_for, spin_until, start_node
+from ros_util import start
+from test_bag_record_replay import replay_messages
+from test_bag_report import write_bag
 
 STOPS = 4  # SIGINTs per node
 
@@ -57,8 +64,9 @@ def _messages(node):
     return plan, odom, cmd
 
 
-def _stop_while_flooding(node, process, seconds, *, commands, ready=lambda: True):
-    """Flood; ``seconds`` after ``ready()`` send SIGINT; keep flooding until the process ends."""
+def _stop_while_flooding(node, process, seconds, *, commands, ready=lambda: True,
+                         signum=signal.SIGINT):
+    """Flood; ``seconds`` after ``ready()`` send ``signum``; flood on until the process ends."""
     plan, odom, cmd = _messages(node)
     signalled = None
     start = None
@@ -68,7 +76,7 @@ def _stop_while_flooding(node, process, seconds, *, commands, ready=lambda: True
         if start is None and (ready() or now > deadline):
             start = now
         if signalled is None and start is not None and now - start > seconds:
-            process.send_signal(signal.SIGINT)
+            process.send_signal(signum)
             signalled = now
         if signalled is not None and now - signalled > 10.0:
             process.kill()
@@ -111,3 +119,48 @@ def test_sigint_under_load_stops_cleanly(flood, name):
             moving = [v for v, _ in flood.received if v != 0.0]
             assert moving, 'the controller should have driven on the plan before the stop'
             assert flood.received[-1] == (0.0, 0.0), flood.received[-5:]
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_record_under_load_closes_its_bag(flood, tmp_path, signum):
+    bag = tmp_path / 'flood'
+    process = start('record', '-o', bag)
+    # the recorder subscribes to the system's topics at once: odometry is recorded from then on
+    assert spin_until(flood, lambda: flood.odom_pub.get_subscription_count() > 0, 20.0), \
+        'record did not subscribe to odom'
+    code, output = _stop_while_flooding(flood, process, 1.0, commands=True, signum=signum)
+    print(output[-2000:])
+    assert code == 0 and 'Traceback' not in output
+    reader = common.open_bag(bag)  # metadata.yaml written, storage readable: a complete bag
+    try:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert sum(1 for _ in common.read_messages(reader)) == reader.message_count
+    finally:
+        reader.close()
+    assert counts['/odom'] > 100 and counts['/plan'] > 10 and counts['/cmd_vel'] > 100, counts
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('name, expected', [('scenario', 130), ('replay', 0), ('obstacles', 0)])
+def test_tools_stop_on_a_signal(flood, tmp_path, name, expected, signum):
+    """The driver (no simulator: it places the robot forever), a replay and a helper holding."""
+    if name == 'scenario':
+        args, topic = [SCENARIOS / 'study41_free.yaml'], '/map'
+    elif name == 'replay':
+        args, topic = [write_bag(tmp_path / 'bag', replay_messages(count=5)), '--hold', 'inf'], \
+            '/odom'
+    else:
+        args, topic = ['clear', '--wait', '0.5', '--hold', 'inf'], '/obstacles'
+    process = start(name, *args)
+    assert spin_until(flood, lambda: flood.count_publishers(topic) > 0, 20.0), \
+        f'{name} never published {topic}'
+    spin_for(flood, 1.0)
+    process.send_signal(signum)
+    try:
+        output = process.communicate(timeout=10.0)[0]
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output = process.communicate()[0]
+    print(output[-2000:])
+    assert process.returncode == expected, output[-2000:]
+    assert 'Traceback' not in output

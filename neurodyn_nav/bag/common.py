@@ -37,8 +37,45 @@ DEFAULT_TOPICS = (
     'activity', 'planner_status', 'tracking_error', 'steering_rate', 'collision',
 )
 
+#: The inputs of a run: everything ``reproduce`` replays into fresh nodes.
+INPUT_TOPICS = ('map', 'obstacles', 'goal_pose', 'initialpose')
+
 #: rosbag2's QoS time for "infinite" (RMW_DURATION_INFINITE), as Jazzy writes it.
 _INFINITE_NS = 2**63 - 1
+_INFINITE = QosTime(*divmod(_INFINITE_NS, 10**9))
+
+
+def _system_qos(depth: int, durability: QosDurability) -> Qos:
+    """Return the QoS the nodes offer (ros/convert.py): reliable, keep-last ``depth``."""
+    return Qos(history=QosHistory.KEEP_LAST, depth=depth, reliability=QosReliability.RELIABLE,
+               durability=durability, deadline=_INFINITE, lifespan=_INFINITE,
+               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INFINITE,
+               avoid_ros_namespace_conventions=False)
+
+
+_LATCHED = _system_qos(1, QosDurability.TRANSIENT_LOCAL)
+_RELIABLE = _system_qos(10, QosDurability.VOLATILE)
+
+#: Type and offered QoS of each topic of the system, by the last component of its name (as
+#: ros/convert.py's LATCHED and RELIABLE). ``record`` subscribes to these at once, before any
+#: publisher is seen, so that a one-shot message sent right after its publisher started (the
+#: scenario driver's initial pose) is in the bag; a publisher that offers less (best effort,
+#: volatile) makes it subscribe again to match, a publisher of another type is recorded as such.
+KNOWN_TOPICS = {
+    'map': ('nav_msgs/msg/OccupancyGrid', _LATCHED),
+    'obstacles': ('nav_msgs/msg/OccupancyGrid', _LATCHED),
+    'goal_pose': ('geometry_msgs/msg/PoseStamped', _RELIABLE),
+    'initialpose': ('geometry_msgs/msg/PoseWithCovarianceStamped', _RELIABLE),
+    'odom': ('nav_msgs/msg/Odometry', _RELIABLE),
+    'command_pose': ('geometry_msgs/msg/PoseStamped', _RELIABLE),
+    'plan': ('nav_msgs/msg/Path', _RELIABLE),
+    'cmd_vel': ('geometry_msgs/msg/Twist', _RELIABLE),
+    'activity': ('nav_msgs/msg/OccupancyGrid', _LATCHED),
+    'planner_status': ('diagnostic_msgs/msg/DiagnosticArray', _RELIABLE),
+    'tracking_error': ('geometry_msgs/msg/Vector3Stamped', _RELIABLE),
+    'steering_rate': ('geometry_msgs/msg/Vector3Stamped', _RELIABLE),
+    'collision': ('std_msgs/msg/Bool', _LATCHED),
+}
 #: History depth used on replay when the bag does not know it (remote publishers are recorded
 #: with ``history: unknown, depth: 0``): volatile topics, transient-local (latched) topics.
 _REPLAY_DEPTH = 100

@@ -1,27 +1,27 @@
 """
 ``record``: record a running system's topics into a rosbag2 bag, with the rosbags library.
 
-``record -o DIR [--topics T ...] [--storage mcap|sqlite3]`` subscribes raw (no
-deserialisation) to the topics (by default :data:`~neurodyn_nav.bag.common.DEFAULT_TOPICS`,
-relative to the node's namespace) as soon as each has a publisher, with the type and the QoS
-the graph reports, and writes a rosbag2 bag (metadata version 9, as Jazzy's ``ros2 bag record``
-writes it) with each topic's offered QoS profiles and the receive timestamps. Stop it with
-Ctrl-C (SIGINT) or SIGTERM: it takes what the middleware has already received, closes the bag
-(index, metadata.yaml) and prints what it wrote.
+``record -o DIR [--topics T ...] [--storage mcap|sqlite3] [--custom-data KEY=VALUE ...]``
+subscribes raw (no deserialisation) to the topics (by default
+:data:`~neurodyn_nav.bag.common.DEFAULT_TOPICS`, relative to the node's namespace): at once to
+the system's topics, with their known type and QoS
+(:data:`~neurodyn_nav.bag.common.KNOWN_TOPICS`), and to others as soon as each has a publisher,
+with the type and the QoS the graph reports. It writes a rosbag2 bag (metadata version 9, as
+Jazzy's ``ros2 bag record`` writes it) with each topic's offered QoS profiles and the receive
+timestamps. Stop it with Ctrl-C (SIGINT) or SIGTERM: it takes what the middleware has already
+received, closes the bag (index, metadata.yaml) and prints what it wrote.
 """
 
 import argparse
 import datetime
 import functools
 import pathlib
-import signal
 import sys
 import time
 from typing import Sequence
 
 from neurodyn_nav.bag import common
-import rclpy
-from rclpy.executors import ExternalShutdownException
+from neurodyn_nav.ros import spin
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
@@ -46,13 +46,40 @@ def _request_qos(offered) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def _compatible(request: QoSProfile, offer) -> bool:
+    """Return True if a publisher offering ``offer`` (rosbags ``Qos``) matches ``request``."""
+    if request.reliability == ReliabilityPolicy.RELIABLE and \
+            offer.reliability == QosReliability.BEST_EFFORT:
+        return False
+    return not (request.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                and offer.durability == QosDurability.VOLATILE)
+
+
+class _Topic:
+    """One recorded topic: its subscription, its bag connection (once known) and the offers."""
+
+    def __init__(self, name: str, msgtype: str, offered: list, *, known: bool) -> None:
+        self.name = name
+        self.msgtype = msgtype
+        self.offered = offered  # rosbags Qos of the publishers seen (or those of the system)
+        self.known = known  # subscribed from common.KNOWN_TOPICS, before any publisher was seen
+        self.subscription = None
+        self.connection = None  # added to the bag at the first message or publisher
+        self.publishers = 0  # publishers seen at the last look at the graph
+
+
 class Recorder(Node):
     """Record topics raw into a rosbag2 bag; :meth:`close` (or ``destroy_node``) finishes it."""
 
     def __init__(self, *, output: pathlib.Path, topics: Sequence[str] = common.DEFAULT_TOPICS,
-                 storage: str = 'mcap', discovery_period: float = 0.1, **kwargs) -> None:
+                 storage: str = 'mcap', discovery_period: float = 0.1,
+                 custom_data: dict | None = None, **kwargs) -> None:
         """
-        Create the bag folder ``output`` and start discovering ``topics``.
+        Create the bag folder ``output`` and start recording ``topics``.
+
+        Topics of the system (:data:`~neurodyn_nav.bag.common.KNOWN_TOPICS`) are subscribed at
+        once with their known type and QoS; the others as soon as the graph shows a publisher.
+        ``custom_data`` (str to str) goes into metadata.yaml's ``custom_data``.
 
         :raises common.BagError: if ``output`` exists (a bag is never overwritten) or the
             storage is unknown.
@@ -69,14 +96,22 @@ class Recorder(Node):
             self._writer.open()
         except WriterError:
             raise common.BagError(_exists_message(self._output)) from None
+        for key, value in (custom_data or {}).items():
+            self._writer.set_custom_data(str(key), str(value))
         self._storage = storage
-        self._topics = list(dict.fromkeys(self.resolve_topic_name(name) for name in topics))
-        self._recorded = {}  # topic -> (subscription, connection)
+        self._topics = {}  # resolved name -> the name asked for
+        for name in topics:
+            self._topics.setdefault(self.resolve_topic_name(name), name)
+        self._recorded = {}  # resolved name -> _Topic
         self._counts = {}
         self._skipped = set()
         self._first_stamp = None
         self._last_stamp = None
         self._closed = False
+        for topic, asked in self._topics.items():
+            known = common.KNOWN_TOPICS.get(asked.rsplit('/', 1)[-1])
+            if known is not None:
+                self._subscribe(topic, known[0], [known[1]], known=True)
         self._timer = self.create_timer(discovery_period, self._discover)
         print(f'record: recording {len(self._topics)} topics into {self._output} ({storage})',
               flush=True)
@@ -88,62 +123,128 @@ class Recorder(Node):
         return dict(self._counts)
 
     def _discover(self) -> None:
-        pending = [topic for topic in self._topics
-                   if topic not in self._recorded and topic not in self._skipped]
-        if not pending:
-            return
-        types = dict(self.get_topic_names_and_types())
-        for topic in pending:
+        """Look at the graph: subscribe to new topics, adapt to the publishers' offers."""
+        types = None
+        for topic in self._topics:
+            if topic in self._skipped:
+                continue
+            state = self._recorded.get(topic)
+            if state is not None and self.count_publishers(topic) == state.publishers:
+                continue
+            if types is None:
+                types = dict(self.get_topic_names_and_types())
             publishers = self.get_publishers_info_by_topic(topic) if topic in types else []
-            if publishers:
-                self._subscribe(topic, publishers)
+            if state is None:
+                if publishers:
+                    self._subscribe(topic, publishers[0].topic_type,
+                                    self._offers(publishers, publishers[0].topic_type),
+                                    known=False, publishers=publishers)
+            else:
+                self._adapt(state, publishers)
 
-    def _subscribe(self, topic: str, publishers) -> None:
+    @staticmethod
+    def _offers(publishers, msgtype: str) -> list:
+        return [common.qos_from_rclpy(info.qos_profile)
+                for info in publishers if info.topic_type == msgtype]
+
+    def _adapt(self, state: _Topic, publishers) -> None:
+        """Take the graph's news of a subscribed topic: its type, hash and QoS offers."""
+        state.publishers = len(publishers)
+        if not publishers:
+            return
         msgtype = publishers[0].topic_type
+        if msgtype != state.msgtype and not self._counts.get(state.name):
+            self.get_logger().warning(f'{state.name} is published as {msgtype}, not '
+                                      f'{state.msgtype}: recording {msgtype}')
+            self._unsubscribe(state)
+            self._subscribe(state.name, msgtype, self._offers(publishers, msgtype), known=False,
+                            publishers=publishers)
+            return
+        offered = self._offers(publishers, state.msgtype)
+        if not offered:
+            return
+        if state.known:  # the graph's offers replace the assumed one
+            state.offered, state.known = offered, False
+        else:
+            state.offered.extend(qos for qos in offered if qos not in state.offered)
+        if state.connection is None:
+            self._connect(state, publishers)
+        request = state.subscription.qos_profile
+        if not all(_compatible(request, qos) for qos in offered):
+            self.get_logger().info(f'{state.name}: a publisher offers '
+                                   f'{common.describe_qos(offered)}: subscribing again to match')
+            self._take_pending(state, float('inf'))
+            self.destroy_subscription(state.subscription)
+            self._listen(state, _request_qos(state.offered))
+
+    def _subscribe(self, topic: str, msgtype: str, offered: list, *, known: bool,
+                   publishers=()) -> None:
         others = sorted({info.topic_type for info in publishers} - {msgtype})
         if others:
             self.get_logger().warning(f'{topic} has publishers of several types; recording '
                                       f'{msgtype}, not {", ".join(others)}')
         try:
-            msg_class = common.message_class(msgtype)
+            common.message_class(msgtype)
             common.ensure_type(msgtype)
         except common.BagError as error:
             self.get_logger().error(f'not recording {topic}: {error}')
             self._skipped.add(topic)
             return
+        state = _Topic(topic, msgtype, offered, known=known)
+        self._recorded[topic] = state
+        self._counts.setdefault(topic, 0)
+        if publishers:
+            self._connect(state, publishers)
+        self._listen(state, _request_qos(offered))
+        state.publishers = len(publishers)
+        self.get_logger().info(f'recording {topic} [{msgtype}] ({common.describe_qos(offered)}'
+                               + (', subscribed before any publisher' if known else '') + ')')
+
+    def _listen(self, state: _Topic, request: QoSProfile) -> None:
+        state.subscription = self.create_subscription(
+            common.message_class(state.msgtype), state.name,
+            functools.partial(self._on_message, state), request, raw=True)
+
+    def _unsubscribe(self, state: _Topic) -> None:
+        self.destroy_subscription(state.subscription)
+        del self._recorded[state.name]
+
+    def _connect(self, state: _Topic, publishers=()) -> None:
+        """Add ``state``'s topic to the bag, with the publishers' type hash when known."""
         store = common.typestore()
-        rihs01 = str(publishers[0].topic_type_hash)
+        rihs01 = next((str(info.topic_type_hash) for info in publishers
+                       if info.topic_type == state.msgtype), '')
         if not rihs01.startswith('RIHS01_'):
-            rihs01 = store.hash_rihs01(msgtype)
-        elif rihs01 != store.hash_rihs01(msgtype):
-            self.get_logger().warning(f'{topic}: the definition of {msgtype} in the rosbags '
-                                      "typestore differs from the publisher's (type hash)")
-        offered = [common.qos_from_rclpy(info.qos_profile)
-                   for info in publishers if info.topic_type == msgtype]
-        connection = self._writer.add_connection(
-            topic, msgtype, msgdef=store.generate_msgdef(msgtype, ros_version=2)[0],
-            rihs01=rihs01, offered_qos_profiles=offered)
-        subscription = self.create_subscription(
-            msg_class, topic, functools.partial(self._on_message, connection),
-            _request_qos(offered), raw=True)
-        self._recorded[topic] = (subscription, connection)
-        self._counts[topic] = 0
-        self.get_logger().info(f'recording {topic} [{msgtype}] ({common.describe_qos(offered)})')
+            rihs01 = store.hash_rihs01(state.msgtype)
+        elif rihs01 != store.hash_rihs01(state.msgtype):
+            self.get_logger().warning(f'{state.name}: the definition of {state.msgtype} in the '
+                                      "rosbags typestore differs from the publisher's (type hash)")
+        state.connection = self._writer.add_connection(
+            state.name, state.msgtype,
+            msgdef=store.generate_msgdef(state.msgtype, ros_version=2)[0],
+            rihs01=rihs01, offered_qos_profiles=state.offered)
 
-    def _on_message(self, connection, data: bytes, info: dict) -> None:
-        self._write(connection, data, info.get('received_timestamp') or time.time_ns())
+    def _on_message(self, state: _Topic, data: bytes, info: dict) -> None:
+        self._write(state, data, info.get('received_timestamp') or time.time_ns())
         # A burst: take what else is waiting here, cheaper than one executor round per message.
-        self._take_pending(self._recorded[connection.topic][0], connection, _BURST)
+        self._take_pending(state, _BURST)
 
-    def _write(self, connection, data: bytes, stamp: int) -> None:
-        self._writer.write(connection, stamp, data)
-        self._counts[connection.topic] += 1
+    def _write(self, state: _Topic, data: bytes, stamp: int) -> None:
+        if state.connection is None:  # the first message came before the graph showed its source
+            publishers = self.get_publishers_info_by_topic(state.name)
+            offered = self._offers(publishers, state.msgtype)
+            if offered:
+                state.offered, state.known = offered, False
+            self._connect(state, publishers)
+        self._writer.write(state.connection, stamp, data)
+        self._counts[state.name] += 1
         if self._first_stamp is None:
             self._first_stamp = stamp
         self._last_stamp = stamp
 
-    def _take_pending(self, subscription, connection, limit: float) -> None:
-        """Write up to ``limit`` messages the middleware holds for ``subscription``."""
+    def _take_pending(self, state: _Topic, limit: float) -> None:
+        """Write up to ``limit`` messages the middleware holds for ``state``'s subscription."""
+        subscription = state.subscription
         taken = 0
         while taken < limit:
             try:
@@ -154,7 +255,7 @@ class Recorder(Node):
             if message is None:
                 return
             data, info = message
-            self._write(connection, data, info.get('received_timestamp') or time.time_ns())
+            self._write(state, data, info.get('received_timestamp') or time.time_ns())
             taken += 1
 
     def close(self) -> None:
@@ -166,21 +267,22 @@ class Recorder(Node):
         if self._closed:
             return
         self._closed = True
-        for subscription, connection in self._recorded.values():
-            self._take_pending(subscription, connection, float('inf'))
+        for state in self._recorded.values():
+            self._take_pending(state, float('inf'))
         self._writer.close()
         print(self._summary(), flush=True)
 
     def _summary(self) -> str:
         total = sum(self._counts.values())
         span = ((self._last_stamp - self._first_stamp) / 1e9) if self._first_stamp else 0.0
-        rows = [(topic, connection.msgtype, self._counts[topic])
-                for topic, (_, connection) in self._recorded.items()]
+        rows = [(topic, state.msgtype, self._counts[topic])
+                for topic, state in self._recorded.items() if state.connection is not None]
         lines = [f'record: wrote {self._output} ({self._storage}, rosbag2 metadata version 9): '
                  f'{total} messages over {span:.2f} s']
         if rows:
             lines.append(common.format_table(rows, ('topic', 'type', 'count')))
-        missing = [topic for topic in self._topics if topic not in self._recorded]
+        missing = [topic for topic in self._topics
+                   if topic not in self._recorded or self._recorded[topic].connection is None]
         if missing:
             lines.append(f'not recorded (no publisher, or unknown type): {" ".join(missing)}')
         return '\n'.join(lines)
@@ -210,7 +312,17 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
                              '(default: the neurodyn_nav topics)')
     parser.add_argument('--storage', choices=sorted(_STORAGES), default='mcap',
                         help='storage plugin (default: %(default)s)')
-    return parser.parse_args(argv)
+    parser.add_argument('--custom-data', action='append', default=[], metavar='KEY=VALUE',
+                        help="store KEY: VALUE in metadata.yaml's custom_data (repeatable; as "
+                             'ros2 bag record --custom-data)')
+    options = parser.parse_args(argv)
+    options.custom = {}
+    for text in options.custom_data:
+        key, sep, value = text.partition('=')
+        if not sep or not key:
+            parser.error(f"--custom-data '{text}': expected KEY=VALUE")
+        options.custom[key] = value
+    return options
 
 
 def main(args=None) -> int:
@@ -220,25 +332,12 @@ def main(args=None) -> int:
     if options.output.exists():
         print(f'record: error: {_exists_message(options.output)}', file=sys.stderr)
         return 1
-    # rclpy chains SIGINT to Python's handler, whose KeyboardInterrupt could land in the middle of
-    # a write; with the default disposition underneath, Ctrl-C just shuts ROS down, as SIGTERM.
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    rclpy.init(args=own[:1] + ros)
-    node = None
-    code = 0
-    try:
-        node = Recorder(output=options.output, topics=options.topics, storage=options.storage)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except common.BagError as error:
-        print(f'record: error: {error}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # Ctrl-C and SIGTERM only request the stop (ros/spin.py): never an exception in the middle
+    # of a write; destroying the node then closes the bag.
+    return spin.run_main(
+        'record', lambda: Recorder(output=options.output, topics=options.topics,
+                                   storage=options.storage, custom_data=options.custom),
+        args=own[:1] + ros, errors=(common.BagError,), error_code=1)
 
 
 if __name__ == '__main__':

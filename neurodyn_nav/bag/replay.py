@@ -16,12 +16,12 @@ import time
 from typing import Mapping, Sequence
 
 from neurodyn_nav.bag import common
-import rclpy
+from neurodyn_nav.ros import spin
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-_SLEEP_SLICE = 0.05  # s: how often a wait looks whether ROS was shut down (SIGTERM)
+_SLEEP_SLICE = 0.05  # [s] how often a wait looks whether a stop was requested (Ctrl-C, SIGTERM)
 
 
 def _absolute(topic: str) -> str:
@@ -121,7 +121,7 @@ class Player(Node):
 
         Playing starts after ``delay`` and once every ``wait_for`` topic has a subscriber.
 
-        :raises ExternalShutdownException: if ROS is shut down meanwhile (SIGTERM).
+        :raises ExternalShutdownException: on Ctrl-C or SIGTERM, or if ROS is shut down.
         """
         self._sleep_until(time.monotonic() + self._delay)
         for topic in self._wait_for:
@@ -153,7 +153,7 @@ class Player(Node):
 
     def _sleep_until(self, deadline: float) -> None:
         while True:
-            if not self.context.ok():
+            if spin.stop_requested or not self.context.ok():
                 raise ExternalShutdownException()
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
@@ -197,25 +197,19 @@ def main(args=None) -> int:
     """Replay a bag; return the exit code (1 on a bag error)."""
     own, ros = common.split_ros_args(sys.argv if args is None else args)
     options = _parse(own[1:])
-    rclpy.init(args=own[:1] + ros)
-    node = None
-    code = 0
-    try:
+
+    def make_node() -> Player:
         remap = dict(parse_remap(text) for text in options.remap)
-        node = Player(bag=options.bag, rate=options.rate, topics=options.topics, remap=remap,
+        return Player(bag=options.bag, rate=options.rate, topics=options.topics, remap=remap,
                       loop=options.loop, start_offset=options.start_offset,
                       delay=options.delay, wait_for=options.wait_for, hold=options.hold)
+
+    def run(node: Player) -> int:
         node.play()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except common.BagError as error:
-        print(f'replay: error: {error}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+        return 0
+
+    return spin.run_main('replay', make_node, run, args=own[:1] + ros,
+                         errors=(common.BagError,), error_code=1)
 
 
 if __name__ == '__main__':

@@ -25,9 +25,7 @@ from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resamp
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
@@ -185,19 +183,8 @@ def main(args=None) -> int:
     """Change the obstacle layer once and exit (0 on success)."""
     argv = sys.argv if args is None else args
     options = _parse(remove_ros_args(argv)[1:])
-    spin.init(argv)
-    node = None
-    code = 1
-    try:
-        node = ObstaclesHelper()
-        code = _run(node, options)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin.run_main('obstacles', ObstaclesHelper, lambda node: _run(node, options),
+                         args=argv)
 
 
 if __name__ == '__main__':

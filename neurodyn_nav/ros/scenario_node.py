@@ -31,8 +31,6 @@ from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
@@ -285,27 +283,16 @@ def main(args=None) -> int:
     if len(positional) > 1 or (positional and positional[0] in ('-h', '--help')):
         print('usage: scenario [FILE.yaml] [--ros-args ...]', file=sys.stderr)
         return 2
-    spin.init(argv)
-    node = None
-    code = 1
-    try:
-        overrides = [Parameter('scenario_file', value=positional[0])] if positional else []
-        node = ScenarioDriver(parameter_overrides=overrides)
-        if spin.spin_until_stopped(node, until=lambda: node.result is not None):
-            print(json.dumps(node.result), flush=True)
-            code = node.exit_code
-        else:
-            code = 130
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
-    except ParameterError as error:
-        print(f'scenario: error: {error}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    overrides = [Parameter('scenario_file', value=positional[0])] if positional else []
+
+    def run(node) -> int:
+        if not spin.spin_until_stopped(node, until=lambda: node.result is not None):
+            return 130  # stopped by Ctrl-C or SIGTERM before the scenario's end
+        print(json.dumps(node.result), flush=True)
+        return node.exit_code
+
+    return spin.run_main('scenario', lambda: ScenarioDriver(parameter_overrides=overrides), run,
+                         args=argv, stopped_code=130)
 
 
 if __name__ == '__main__':

@@ -1,5 +1,5 @@
 """
-The ``main()`` shared by the nodes: init, spin, stop cleanly on Ctrl-C and SIGTERM.
+The ``main()`` shared by the nodes and tools: init, spin, stop cleanly on Ctrl-C and SIGTERM.
 
 Ctrl-C and SIGTERM only *request* a stop: the handler sets a flag that the spin loop reads
 between callbacks. Raising ``KeyboardInterrupt`` from the handler (Python's default) is not
@@ -74,6 +74,39 @@ def spin_until_stopped(node, *, until=None, timeout: float = None) -> bool:
     return False
 
 
+def run_main(name: str, make_node, run=None, *, args=None, errors=(ParameterError,),
+             error_code: int = 2, stopped_code: int = 0) -> int:
+    """
+    Run the one ``main()`` of every executable: init, create, run, stop cleanly; exit code.
+
+    :func:`init` with ``args``; ``make_node()`` creates the node; ``run(node)`` does the work and
+    returns the exit code (by default: spin until Ctrl-C or SIGTERM, then 0). A shutdown of the
+    context from elsewhere gives ``stopped_code``. One of ``errors`` (a user error: a parameter
+    out of range, a bad bag) stops it with ``NAME: error: REASON`` on stderr and ``error_code``.
+    Last, a node that has a ``shutdown()`` method (the controller: a last zero Twist) gets it
+    called, the node is destroyed (the recorder closes its bag) and rclpy is shut down.
+    """
+    init(args)
+    node = None
+    try:
+        node = make_node()
+        if run is None:
+            spin_until_stopped(node)
+            return 0
+        return run(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return stopped_code
+    except errors as error:
+        print(f'{name}: error: {error}', file=sys.stderr, flush=True)
+        return error_code
+    finally:
+        if node is not None:
+            if hasattr(node, 'shutdown'):
+                node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def spin_node(make_node, name, *, args=None) -> int:
     """
     Create a node with ``make_node()`` and spin it until Ctrl-C or SIGTERM; return the exit code.
@@ -81,21 +114,4 @@ def spin_node(make_node, name, *, args=None) -> int:
     A parameter out of range stops the node at start with the reason and exit code 2. A node
     that has a ``shutdown()`` method (the controller: a last zero Twist) gets it called first.
     """
-    init(args)
-    node = None
-    code = 0
-    try:
-        node = make_node()
-        spin_until_stopped(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as error:
-        print(f'{name}: error: {error}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            if hasattr(node, 'shutdown'):
-                node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_main(name, make_node, args=args)
