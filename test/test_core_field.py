@@ -47,7 +47,9 @@ def test_steady_state_satisfies_eqn_6():
         for iy in range(9):
             for ix in range(12):
                 total = -p.A * x[k, iy, ix]
-                for _, (k2, jy, jx) in field.neighbours((k, iy, ix)):
+                # an obstacle neuron has no connection (corner rule): every segment touches it
+                connected = [] if walls[iy, ix] else field.neighbours((k, iy, ix))
+                for _, (k2, jy, jx) in connected:
                     dk = (k2 - k + 12) % 24 - 12
                     w = 1.0 / math.sqrt((jx - ix) ** 2 + (jy - iy) ** 2 + dk ** 2)
                     total += w * max(x[k2, jy, jx], 0.0)

@@ -24,7 +24,8 @@ from dataclasses import dataclass, fields
 import math
 import time
 
-from neurodyn_nav.core.lattice import build_lattice
+from neurodyn_nav.core.lattice import build_lattice, distinct_offsets, motion_masks
+from neurodyn_nav.core.lattice import segment_cells
 import numpy as np
 
 
@@ -47,6 +48,7 @@ class FieldParams:
     log_domain: bool = True     # False: the paper's plain float64 form (underflows ~300 hops out)
     settle_tol: float = 1e-6    # largest change of ln(activity) for "settled"
     skip_tol: float = 1e-12     # a change of ln(activity) below this does not wake neighbours
+    corner_safe: bool = True    # False: the paper's lattice (no check between lattice points)
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
@@ -66,9 +68,10 @@ class FieldParams:
                                  f'[{low}, {high}]')
         if int(self.n_theta) != self.n_theta:
             raise ValueError(f'planner parameter n_theta must be an integer, got {self.n_theta}')
-        if not isinstance(self.log_domain, bool):
-            raise ValueError(f'planner parameter log_domain must be true or false, got '
-                             f'{self.log_domain!r}')
+        for name in ('log_domain', 'corner_safe'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'planner parameter {name} must be true or false, got '
+                                 f'{getattr(self, name)!r}')
         return self
 
     @classmethod
@@ -118,7 +121,14 @@ class NeuralField:
         self.update_seconds = 0.0
         self.last_delta = math.inf
         self.last_new_positive = 0
-        self._lookup = [list(self.lattice.motions(k)) for k in range(self.n_theta)]
+        self._offsets, self._offset_index = distinct_offsets(self.lattice)
+        self._segments = [segment_cells(dx, dy) for dx, dy in self._offsets]
+        # _lookup[k]: (slot, dx, dy, k_next, weight, offset index) of the connected motions
+        self._lookup = [[m + (int(self._offset_index[k, m[0]]),) for m in self.lattice.motions(k)]
+                        for k in range(self.n_theta)]
+        # _free[i, iy, ix]: the motion with offset _offsets[i] from (ix, iy) is a connection
+        # (corner rule, decision 9); None with corner_safe false (every motion on the map is)
+        self._free = (motion_masks(self._obstacles, self._offsets) if p.corner_safe else None)
         self._reach = np.zeros(padded, dtype=bool)  # support of the present target's activity
         self._reach_growing = False
         if obstacles is not None:
@@ -142,6 +152,11 @@ class NeuralField:
         changed = bool(diff.any())
         self._obstacles = mask.copy()
         if changed:
+            if self._free is not None:
+                pad = self._pad
+                motion_masks(mask, self._offsets, out=self._free,
+                             region=(int(rows[0]) - pad, int(rows[-1]) + 1 + pad,
+                                     int(cols[0]) - pad, int(cols[-1]) + 1 + pad))
             self._reset_reach()
 
     @property
@@ -250,8 +265,11 @@ class NeuralField:
     def _lateral_linear(self, positive):
         out = np.zeros(self.shape)
         for k in range(self.n_theta):
-            for _, dx, dy, k2, w in self._lookup[k]:
-                out[k] += w * self._shifted(positive, k2, dx, dy)
+            for _, dx, dy, k2, w, oi in self._lookup[k]:
+                term = w * self._shifted(positive, k2, dx, dy)
+                if self._free is not None:
+                    term[~self._free[oi]] = 0.0
+                out[k] += term
         return out
 
     def update(self, count=1):
@@ -294,8 +312,11 @@ class NeuralField:
         new = old.copy()
         for k in range(self.n_theta):
             plane = new[k, p:p + g.ny, p:p + g.nx]
-            for _, dx, dy, k2, _ in self._lookup[k]:
-                plane |= old[k2, p + dy:p + dy + g.ny, p + dx:p + dx + g.nx]
+            for _, dx, dy, k2, _, oi in self._lookup[k]:
+                if self._free is None:
+                    plane |= old[k2, p + dy:p + dy + g.ny, p + dx:p + dx + g.nx]
+                else:
+                    plane |= old[k2, p + dy:p + dy + g.ny, p + dx:p + dx + g.nx] & self._free[oi]
         new[:, p:p + g.ny, p:p + g.nx][:, self._obstacles] = False
         self._reach_growing = bool((new != old).any())
         self._reach = new
@@ -381,7 +402,10 @@ class NeuralField:
             old_neg = negative[k, y0:y1, x0:x1]
             # ln of gain*(sum_j w_ij [x_j]^+ + (a/gain) [x_i]^+): one log-sum-exp of 7 terms.
             terms = [pos[k2, pad + y0 + dy:pad + y1 + dy, pad + x0 + dx:pad + x1 + dx]
-                     + math.log(w) for _, dx, dy, k2, w in self._lookup[k]]
+                     + math.log(w) for _, dx, dy, k2, w, _ in self._lookup[k]]
+            if self._free is not None:
+                for term, (*_, oi) in zip(terms, self._lookup[k]):
+                    term[~self._free[oi, y0:y1, x0:x1]] = -np.inf
             if log_decay > -math.inf:
                 terms.append(old_pos + (log_decay - log_gain))
             top = terms[0].copy()
@@ -488,12 +512,34 @@ class NeuralField:
         return math.log(value) if value > 0.0 else -math.inf
 
     def neighbours(self, neuron):
-        """Yield ``(slot, neighbour)`` for the motions from ``neuron`` that stay on the map."""
+        """
+        Yield ``(slot, neighbour)`` for the connected motions from ``neuron``.
+
+        With ``corner_safe`` (decision 9) these are the motions whose segment touches no obstacle
+        cell; from a neuron inside an obstacle cell (a robot inside the inflation), the motions
+        whose segment touches no obstacle cell besides that start cell, so that it can get out.
+        Without ``corner_safe``, every motion that stays on the map (the paper's lattice).
+        """
         k, iy, ix = neuron
-        for slot, dx, dy, k2, _ in self._lookup[k]:
+        nx, ny = self.geometry.nx, self.geometry.ny
+        escape = self._free is not None and bool(self._obstacles[iy, ix])
+        for slot, dx, dy, k2, _, oi in self._lookup[k]:
             jx, jy = ix + dx, iy + dy
-            if 0 <= jx < self.geometry.nx and 0 <= jy < self.geometry.ny:
-                yield slot, (k2, jy, jx)
+            if not (0 <= jx < nx and 0 <= jy < ny):
+                continue
+            if escape:
+                if any(self._obstacles[iy + cy, ix + cx] for cx, cy in self._segments[oi]
+                       if (cx, cy) != (0, 0)):
+                    continue
+            elif self._free is not None and not self._free[oi, iy, ix]:
+                continue
+            yield slot, (k2, jy, jx)
+
+    def segment_free(self, neuron, neighbour):
+        """Return True when the segment between the two neurons' cells touches no obstacle."""
+        (_, iy, ix), (_, jy, jx) = neuron, neighbour
+        return not any(self._obstacles[iy + cy, ix + cx]
+                       for cx, cy in segment_cells(jx - ix, jy - iy))
 
     def next_location(self, neuron):
         """

@@ -17,9 +17,17 @@ zero after rounding to 9 decimals, so mirror-image headings get mirror-image off
 The distance ``d_ij = |p_i - p_j|`` is taken in the state space S with one cell and one heading bin
 as unit lengths (``heading_scale`` cells per bin, default 1), and ``w_ij = mu/d_ij`` for
 ``0 < d_ij < r0``, else 0 (no connection).
+
+Corner rule (docs/planner.md, decision 9): a motion whose straight segment between the two cell
+centres passes through or touches an obstacle cell (closed cells, corners included) is not a
+connection. :func:`segment_cells` lists the cells a segment touches and :func:`motion_masks`
+turns an obstacle grid into one bool mask per distinct offset, "the motion with this offset from
+this cell is free". Both directions of a motion share the segment, so the rule keeps the
+neighbour relation symmetric.
 """
 
 from dataclasses import dataclass
+from fractions import Fraction
 import math
 
 import numpy as np
@@ -130,3 +138,67 @@ def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1
     return Lattice(n_theta=n_theta, step_cells=float(step_cells), mu=float(mu), r0=float(r0),
                    heading_scale=float(heading_scale), offsets=offsets, distances=distances,
                    weights=weights)
+
+
+def segment_cells(dx, dy):
+    """
+    Return the cells ``(cx, cy)`` (relative to the start cell) that a motion's segment touches.
+
+    The segment runs from the centre of the start cell to the centre of the cell ``(dx, dy)``
+    away; a cell counts when the closed segment meets the closed cell (an edge or a corner is
+    enough). Computed with exact fractions, so ``segment_cells(-dx, -dy)`` is exactly the same
+    set of cells seen from the other end.
+    """
+    dx, dy = int(dx), int(dy)
+    half = Fraction(1, 2)
+    cells = []
+    for cy in range(min(0, dy) - 1, max(0, dy) + 2):
+        for cx in range(min(0, dx) - 1, max(0, dx) + 2):
+            lo, hi = Fraction(0), Fraction(1)
+            for d, c in ((dx, cx), (dy, cy)):
+                if d == 0:
+                    if not c - half <= 0 <= c + half:  # centre 1/2 within [c, c + 1]
+                        lo, hi = Fraction(1), Fraction(0)
+                    continue
+                a, b = (c - half) / d, (c + half) / d
+                lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
+            if lo <= hi:
+                cells.append((cx, cy))
+    return tuple(cells)
+
+
+def distinct_offsets(lattice):
+    """Return the distinct ``(dx, dy)`` of the lattice's motions and, per (k, slot), its index."""
+    offsets = sorted({(int(dx), int(dy)) for dx, dy in lattice.offsets[:, :, :2].reshape(-1, 2)})
+    index = {offset: i for i, offset in enumerate(offsets)}
+    table = np.array([[index[(int(dx), int(dy))] for dx, dy, _ in row]
+                      for row in lattice.offsets], dtype=np.int64)
+    return offsets, table
+
+
+def motion_masks(obstacles, offsets, *, out=None, region=None):
+    """
+    Return bool ``[n_offsets, ny, nx]``: True where the motion with that offset is free.
+
+    A motion from cell ``(ix, iy)`` with offset ``(dx, dy)`` is free when every cell its segment
+    touches (:func:`segment_cells`, the start and end cells included) is on the map and not an
+    obstacle. ``out`` is updated in place; ``region = (y0, y1, x0, x1)`` recomputes only those
+    start cells (the caller grows a changed box by the longest motion).
+    """
+    obstacles = np.asarray(obstacles, dtype=bool)
+    ny, nx = obstacles.shape
+    pad = max([1] + [max(abs(dx), abs(dy)) for dx, dy in offsets]) + 1
+    free = np.zeros((ny + 2 * pad, nx + 2 * pad), dtype=bool)
+    free[pad:pad + ny, pad:pad + nx] = ~obstacles
+    if out is None:
+        out = np.zeros((len(offsets), ny, nx), dtype=bool)
+    y0, y1, x0, x1 = region if region is not None else (0, ny, 0, nx)
+    y0, x0, y1, x1 = max(0, y0), max(0, x0), min(ny, y1), min(nx, x1)
+    if y0 >= y1 or x0 >= x1:
+        return out
+    for i, (dx, dy) in enumerate(offsets):
+        mask = np.ones((y1 - y0, x1 - x0), dtype=bool)
+        for cx, cy in segment_cells(dx, dy):
+            mask &= free[pad + y0 + cy:pad + y1 + cy, pad + x0 + cx:pad + x1 + cx]
+        out[i, y0:y1, x0:x1] = mask
+    return out

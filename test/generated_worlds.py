@@ -1,0 +1,40 @@
+"""Seeded random worlds for the field tests: clutter and walls on a small grid."""
+
+from neurodyn_nav.core.field import FieldParams, NeuralField
+from neurodyn_nav.core.world import GridGeometry
+import numpy as np
+
+
+def random_world(seed, *, nx=40, ny=30, clutter=0.08, walls=3):
+    """Return ``(obstacles [iy, ix], rng)``: scattered cells and a few straight walls."""
+    rng = np.random.default_rng(seed)
+    mask = rng.random((ny, nx)) < clutter
+    for _ in range(walls):
+        if rng.random() < 0.5:
+            y, x0 = rng.integers(3, ny - 3), rng.integers(0, nx // 2)
+            mask[y, x0:x0 + rng.integers(5, nx // 2)] = True
+        else:
+            x, y0 = rng.integers(3, nx - 3), rng.integers(0, ny // 2)
+            mask[y0:y0 + rng.integers(5, ny // 2), x] = True
+    return mask, rng
+
+
+def random_problem(seed, params=None, **kwargs):
+    """Return ``(field, start neuron)`` on a random world, the goal (any heading) set."""
+    mask, rng = random_world(seed, **kwargs)
+    ny, nx = mask.shape
+    free = np.argwhere(~mask)
+    (sy, sx), (gy, gx) = free[rng.integers(len(free))], free[rng.integers(len(free))]
+    field = NeuralField(GridGeometry(nx, ny, 1.0, 0.0, 0.0), params or FieldParams(),
+                        obstacles=mask)
+    field.set_target(gx + 0.5, gy + 0.5)
+    return field, (int(rng.integers(field.n_theta)), int(sy), int(sx))
+
+
+def settle(field, limit=3000):
+    """Update until the field has settled (at most ``limit`` updates)."""
+    for _ in range(limit):
+        field.update()
+        if field.settled:
+            break
+    return field
