@@ -5,7 +5,7 @@ import json
 import pathlib
 import sys
 
-from neurodyn_nav.core.config import load_params
+from neurodyn_nav.core.config import load_params, packaged_params
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.scenario import load_scenario
 
@@ -40,14 +40,15 @@ def main(argv=None):
     parser.add_argument('--json', metavar='OUT.json', help='write the result as JSON')
     parser.add_argument('--plot', metavar='OUT.png', help='write the figure')
     parser.add_argument('--params', metavar='FILE.yaml',
-                        help='parameter file (config/neurodyn_nav.yaml format)')
+                        help='parameter file (config/neurodyn_nav.yaml format; default: the '
+                        'packaged one, as the nodes)')
     parser.add_argument('--tracking', choices=('none', 'neural', 'conventional'),
                         default='none', help='none: move exactly to each command location')
     parser.add_argument('--updates-per-step', type=int, default=None,
                         help='network updates per command step')
     args = parser.parse_args(argv)
     try:
-        params = load_params(args.params)
+        params = load_params(args.params) if args.params else packaged_params()
         options = params.run_options
         options.tracking = args.tracking
         if args.updates_per_step is not None:

@@ -2,12 +2,16 @@
 Parameter files: one YAML for the nodes and the headless runner (ROS 2 params-file format).
 
 The file is keyed by node name, ``node_name: ros__parameters: {...}``, as ``--params-file``
-expects. The runner reads the same file: the planner's model constants from
-``neural_field_planner``, the gains from ``tracking_controller``, the car from ``robot_simulator``
-and its own options from ``headless_runner``. Names that belong to the nodes only (rates, topics,
-timeouts) are accepted and ignored here; any other unknown name is an error that names it.
+expects. The runner reads the same file: the planner's model constants (every FieldParams
+field) and its ``robot_radius``, ``goal_tolerance`` and ``horizon`` from ``neural_field_planner``,
+the gains from ``tracking_controller``, the car from ``robot_simulator`` and its own options from
+``headless_runner``. Names that belong to the nodes only (rates, topics, timeouts: the packaged
+file's names that no core dataclass holds) are accepted and ignored here; any other unknown name
+is an error that names it. The packaged file (:func:`packaged_params`) is the product's one set
+of defaults; test/test_ros_params.py checks it against the dataclasses and the nodes.
 """
 
+import copy
 from dataclasses import dataclass, field as dc_field, fields
 import pathlib
 
@@ -27,8 +31,10 @@ def share_path(relative):
     The source tree is this package's checkout; the install tree keeps the same files under
     ``share/neurodyn_nav/``.
     """
-    installed = _SOURCE.parents[2] / 'share' / 'neurodyn_nav'
-    for base in (_SOURCE, installed):
+    bases = [_SOURCE]
+    if len(_SOURCE.parents) > 2:  # site-packages -> lib/pythonX.Y -> the install prefix
+        bases.append(_SOURCE.parents[2] / 'share' / 'neurodyn_nav')
+    for base in bases:
         if (base / relative).exists():
             return base / relative
     try:
@@ -38,27 +44,51 @@ def share_path(relative):
         return _SOURCE / relative
 
 
-#: ROS parameter name -> FieldParams attribute (the ROS name says what it is to a user).
-FIELD_NAMES = {'headings': 'n_theta', 'A': 'A', 'mu': 'mu', 'r0': 'r0', 'E': 'E', 'dt': 'dt',
-               'step_cells': 'step_cells', 'heading_scale': 'heading_scale',
-               'log_domain': 'log_domain', 'settle_tol': 'settle_tol', 'skip_tol': 'skip_tol'}
+#: ROS parameter names that differ from the FieldParams attribute they set.
+_FIELD_RENAMES = {'n_theta': 'headings'}
 
-#: Parameters of the nodes that the headless runner does not use (what the nodes declare
-#: besides FIELD_NAMES, the TrackingParams fields and the CarParams fields; kept in sync with
-#: neurodyn_nav/ros/*_node.py by test/test_ros_static.py).
-NODE_ONLY = {
-    'neural_field_planner': {'update_rate', 'updates_per_cycle', 'horizon', 'robot_radius',
-                             'unknown_is_obstacle', 'goal_heading', 'frame_id', 'odom_timeout',
-                             'goal_tolerance', 'goal_yaw_tolerance', 'publish_activity_every',
-                             'status_period', 'use_sim_time'},
-    'tracking_controller': {'rate', 'frame_id', 'odom_timeout', 'plan_timeout', 'stop_hold',
-                            'use_sim_time'},
-    'robot_simulator': {'rate', 'cmd_vel_timeout', 'frame_id', 'child_frame_id',
-                        'start_x', 'start_y', 'start_yaw', 'stop_on_collision', 'use_sim_time'},
-    'scenario_driver': {'scenario_file', 'timeout', 'goal_tolerance', 'goal_yaw_tolerance',
-                        'start_tolerance', 'resend_period', 'start_delay', 'frame_id',
-                        'use_sim_time'},
-}
+#: ROS parameter name -> FieldParams attribute, generated from the dataclass (a new FieldParams
+#: field is a new planner parameter with no list to keep).
+FIELD_NAMES = {_FIELD_RENAMES.get(f.name, f.name): f.name for f in fields(FieldParams)}
+
+#: Parameters of the planner's section that the headless runner takes into its RunOptions.
+RUNNER_FROM_PLANNER = ('robot_radius', 'goal_tolerance', 'horizon')
+
+#: The packaged parameter file: the product's defaults, for the nodes and the headless runner.
+PACKAGED = 'config/neurodyn_nav.yaml'
+
+
+def field_parameters():
+    """
+    Return ``[(ros_name, attribute, default, (low, high) or None)]`` of every FieldParams field.
+
+    What the planner node declares (ros/params.py) and what the parameter file is checked
+    against (test/test_ros_params.py): one source, the dataclass and its ranges.
+    """
+    ranges = getattr(FieldParams, '_RANGES', {})
+    return [(_FIELD_RENAMES.get(f.name, f.name), f.name, f.default, ranges.get(f.name))
+            for f in fields(FieldParams)]
+
+
+def _node_only():
+    """Return ``{node: names}`` of the packaged file that no core dataclass holds."""
+    core = {'neural_field_planner': set(FIELD_NAMES),
+            'tracking_controller': {f.name for f in fields(TrackingParams)}
+            | {f.name for f in fields(CarParams)},
+            'robot_simulator': {f.name for f in fields(CarParams)},
+            'scenario_driver': set()}
+    spec = yaml.safe_load(share_path(PACKAGED).read_text()) or {}
+    out = {}
+    for node, names in core.items():
+        block = ((spec.get(node) or {}).get('ros__parameters') or {})
+        out[node] = (set(block) - names) | {'use_sim_time'}
+    return out
+
+
+#: Parameters of the nodes that are no core dataclass field (rates, topics, timeouts): read
+#: from the packaged parameter file, whose names test/test_ros_params.py checks against what
+#: the nodes declare.
+NODE_ONLY = _node_only()
 
 
 @dataclass
@@ -81,8 +111,24 @@ def _section(spec, node, path):
     return block
 
 
+def packaged_params():
+    """Return the packaged parameter file's :class:`Params` (read once): the product defaults."""
+    global _PACKAGED_PARAMS
+    if _PACKAGED_PARAMS is None:
+        _PACKAGED_PARAMS = load_params(share_path(PACKAGED))
+    return copy.deepcopy(_PACKAGED_PARAMS)
+
+
+_PACKAGED_PARAMS = None
+
+
 def load_params(path=None):
-    """Read a parameter file (None: the defaults, which are the paper's); raise ValueError."""
+    """
+    Read a parameter file; raise ValueError naming the file and the fault.
+
+    ``path`` None gives the core dataclasses' defaults (the paper's), with no clearance set;
+    :func:`packaged_params` gives the packaged file's (what the nodes run with).
+    """
     params = Params()
     if path is None:
         return params
@@ -102,9 +148,12 @@ def load_params(path=None):
                          f'{sorted(known_nodes)}')
     planner = _section(spec, 'neural_field_planner', path)
     values = {}
+    runner_values = {}
     for name, value in planner.items():
         if name in FIELD_NAMES:
             values[FIELD_NAMES[name]] = value
+        elif name in RUNNER_FROM_PLANNER:
+            runner_values[name] = value
         elif name not in NODE_ONLY['neural_field_planner']:
             raise ValueError(f'{path}: neural_field_planner: unknown parameter {name!r}')
     params.field = FieldParams.from_dict(values, source=f'{path}: neural_field_planner')
@@ -129,6 +178,8 @@ def load_params(path=None):
         params.car = CarParams(**car)
     except (TypeError, ValueError) as error:
         raise ValueError(f'{path}: {error}') from None
+    for name, value in runner_values.items():
+        setattr(params.run_options, name, float(value) if name != 'horizon' else value)
     runner = _section(spec, 'headless_runner', path)
     option_names = {f.name for f in fields(RunOptions)}
     for name, value in runner.items():

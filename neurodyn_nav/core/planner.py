@@ -12,7 +12,7 @@ import math
 
 from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
 from neurodyn_nav.core.lattice import MOTION_NAMES
-from neurodyn_nav.core.world import MapError, OccupancyMap, resample, World
+from neurodyn_nav.core.world import MapError, OccupancyMap, World
 import numpy as np
 
 WAITING_FOR_MAP = 'waiting for map'
@@ -22,6 +22,26 @@ WAITING_FOR_ACTIVITY = 'waiting for activity'
 PLANNING = 'planning'
 REACHED = 'reached'
 UNREACHABLE = 'unreachable'
+#: Every state a :class:`PlanStatus` can be in (the status message of ``planner_status``).
+STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL, WAITING_FOR_POSE, WAITING_FOR_ACTIVITY, PLANNING,
+          REACHED, UNREACHABLE)
+#: States in which the planner has no goal (a scenario driver sends it again).
+NO_GOAL_STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL)
+#: The reason of an UNREACHABLE status while the obstacle layer covers the goal.
+GOAL_BLOCKED = 'the obstacles cover the goal'
+
+
+def within_goal(x, y, yaw, goal, tolerance, yaw_tolerance):
+    """
+    Return True when pose (x, y, yaw) [m, rad] is within the tolerances of ``goal``.
+
+    ``goal`` is (x, y, yaw or None); None means any heading. The one goal test of the closed
+    loop: the planner's reached test and the scenario driver's judge both use it.
+    """
+    gx, gy, gyaw = goal
+    if math.hypot(x - gx, y - gy) > tolerance:
+        return False
+    return gyaw is None or abs(math.remainder(yaw - gyaw, 2 * math.pi)) <= yaw_tolerance
 
 
 @dataclass
@@ -34,6 +54,7 @@ class PlanStatus:
     present: tuple = None     # (x, y, yaw) of the present neuron
     ms_per_update: float = 0.0
     iterations: int = 0
+    reason: str = ''          # why the goal is unreachable (e.g. GOAL_BLOCKED), or ''
 
 
 class Planner:
@@ -67,65 +88,74 @@ class Planner:
         self.goal = None        # (x, y, yaw or None)
         self.present = None     # neuron (k, iy, ix)
         self._dynamic = None    # (data int8 [iy, ix], GridGeometry) as last given
+        self.goal_blocked = False  # the obstacles cover the goal: the field has no target
 
     # ----------------------------------------------------------------------------- inputs
     def set_map(self, occupancy_map):
         """
         Set the static map; rebuild the field when the geometry changes, else keep it.
 
-        Returns True when the goal had to be dropped (off the new map or inside an obstacle).
+        Returns True when the goal had to be dropped (off the new map or inside a static
+        obstacle; a goal under the dynamic layer is kept, blocked).
         """
         if not isinstance(occupancy_map, OccupancyMap):
             raise MapError(f'expected an OccupancyMap, got {type(occupancy_map).__name__}')
         world = World(occupancy_map, robot_radius=self.robot_radius,
                       unknown_is_obstacle=self.unknown_is_obstacle)
-        if self._dynamic is not None:
-            world.set_dynamic(self._dynamic_mask(world.geometry))
         same = self.field is not None and self.field.geometry == world.geometry
         field = self.field if same else NeuralField(world.geometry, self.field_params)
         goal = self.goal
-        if goal is not None and not world.is_free(goal[0], goal[1]):
+        if goal is not None and not world.is_free(goal[0], goal[1]):  # the static map only
             field.clear_target()  # keep the map, drop a goal now off it or inside an obstacle
             goal = None
-        field.set_obstacles(world.occupied())
-        if goal is not None and not same:
-            field.set_target(*goal)
+        if self._dynamic is not None:
+            world.set_layer(*self._dynamic)
         dropped = self.goal is not None and goal is None
         self.world, self.field, self.goal = world, field, goal
         if not same:
             self.present = None
+            self.goal_blocked = False
+        self._apply_obstacles(retarget=not same)
         return dropped
 
-    def _dynamic_mask(self, geometry):
-        data, source = self._dynamic
-        if source != geometry:
-            data = resample(data, source, geometry)
-            return data >= 50
-        return np.asarray(data) >= 50
+    def _apply_obstacles(self, *, retarget=False):
+        """
+        Give the field the world's obstacles; the goal is blocked while they cover it.
+
+        Obstacles are never refused for covering the goal (docs/closed_loop.md, decision 1):
+        the field's target is cleared while the goal cell is covered (the planner reports
+        UNREACHABLE with reason GOAL_BLOCKED and the robot stops) and set again once the cell
+        is free. The world and the field therefore always hold the same obstacles.
+        """
+        occupied = self.world.occupied()
+        goal = self.goal
+        covered = goal is not None and not self.world.is_free(goal[0], goal[1])
+        if covered and self.field.target_cell is not None:
+            self.field.clear_target()
+        self.field.set_obstacles(occupied)
+        if goal is not None and not covered and (self.goal_blocked or retarget):
+            self.field.set_target(*goal)
+        self.goal_blocked = covered
 
     def set_obstacles(self, data, geometry):
         """
-        Replace the dynamic layer with grid ``data`` [iy, ix] (>= 50 occupied) in ``geometry``.
+        Replace the dynamic layer with grid ``data`` [iy, ix] in ``geometry``.
 
-        An empty grid (no occupied cell) clears the layer. Raises GoalError, and keeps the old
-        layer, when the new obstacles would cover the goal.
+        Cells of ``OCCUPIED_THRESHOLD`` (50) or more are obstacles; an empty grid (no occupied
+        cell) clears the layer. A layer that covers the goal is taken: the goal is then blocked
+        (:attr:`goal_blocked`, status UNREACHABLE with reason GOAL_BLOCKED) until the layer
+        clears or a new goal comes. Returns True when the goal is blocked.
         """
         data = np.asarray(data)
         if data.shape != (geometry.ny, geometry.nx):
             raise MapError(f'obstacle grid data has shape {data.shape}, expected '
                            f'{(geometry.ny, geometry.nx)}')
-        previous = self._dynamic
         self._dynamic = (data.copy(), geometry)
         if self.world is None:
-            return
-        old_mask = self.world.added_mask.copy()
-        self.world.set_dynamic(self._dynamic_mask(self.world.geometry))
-        try:
-            self.field.set_obstacles(self.world.occupied())
-        except GoalError:
-            self._dynamic = previous
-            self.world.set_dynamic(old_mask)
-            raise
+            return False
+        self.world.set_layer(data, geometry)
+        self._apply_obstacles()
+        return self.goal_blocked
 
     def set_goal(self, x, y, yaw=None):
         """Set the goal (yaw None: any heading); raises GoalError and keeps the old goal."""
@@ -133,6 +163,7 @@ class Planner:
             raise GoalError('no map yet: a goal needs a map first')
         self.field.set_target(x, y, yaw)
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
+        self.goal_blocked = False
 
     def set_pose(self, x, y, yaw):
         """Set the robot's present location to the neuron nearest to (x, y, yaw) [m, rad]."""
@@ -192,13 +223,19 @@ class Planner:
             self.present = nearest
         return self.present
 
+    def recover(self, x, y, yaw):
+        """
+        Replan from where the robot stands: the present location is the neuron nearest the pose.
+
+        The recovery of the closed loop's progress check (docs/closed_loop.md, decision 4).
+        """
+        self.set_pose(x, y, yaw)
+        self._pose = (float(x), float(y), float(yaw))
+        return self.present
+
     def _within_goal(self, x, y, yaw):
         """Return True when pose (x, y, yaw) is within the goal tolerances."""
-        gx, gy, gyaw = self.goal
-        if math.hypot(x - gx, y - gy) > self.goal_tolerance:
-            return False
-        return gyaw is None or abs(math.remainder(yaw - gyaw, 2 * math.pi)) <= \
-            self.goal_yaw_tolerance
+        return within_goal(x, y, yaw, self.goal, self.goal_tolerance, self.goal_yaw_tolerance)
 
     def pose_at_goal(self):
         """Return True when the last tracked pose is within the goal tolerances."""
@@ -240,6 +277,9 @@ class Planner:
         if self.present is None:
             return PlanStatus(WAITING_FOR_POSE, **stats)
         present = self.field.pose_of(self.present)
+        if self.goal_blocked:
+            return PlanStatus(UNREACHABLE, present=present, plan=(present,), reason=GOAL_BLOCKED,
+                              **stats)
         if self.field.at_target(self.present) or self.pose_at_goal():
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
         if self.field.unreachable_from(self.present):

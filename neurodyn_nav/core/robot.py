@@ -186,3 +186,42 @@ def step(state: CarState, u1: float, u2: float, dt: float, params: CarParams) ->
     if hold > 0.0:
         x, y, yaw = _arc(x, y, yaw, u1, math.tan(phi) / params.wheelbase, hold)
     return CarState(x=x, y=y, yaw=wrap_angle(yaw), phi=phi)
+
+
+# ------------------------------------------------------------------ Twist <-> (u1, phi, u2)
+#: [m/s] below this |linear.x| the steering angle of a Twist is undefined (it is held).
+TWIST_STILL = 1e-3
+
+
+def steer(phi: float, u2: float, dt: float, params: CarParams) -> float:
+    """Return the steering angle ``phi + u2 dt`` [rad], within ``+-phi_max`` (controller side)."""
+    return min(max(phi + u2 * dt, -params.phi_max), params.phi_max)
+
+
+def twist_from_steering(u1: float, phi: float, params: CarParams) -> tuple:
+    """
+    Return the Twist ``(linear.x, angular.z)`` [m/s, rad/s] that commands ``u1`` at ``phi``.
+
+    ``angular.z = u1 tan(phi) / l`` (:func:`yaw_rate`). A car base recovers ``phi`` with
+    :func:`steering_from_twist`.
+    """
+    return float(u1), float(yaw_rate(CarState(0.0, 0.0, 0.0, phi), u1, params))
+
+
+def steering_from_twist(linear_x: float, angular_z: float, phi_held: float,
+                        params: CarParams) -> float:
+    """
+    Return the commanded steering angle ``atan(l angular.z / linear.x)`` [rad] of a Twist.
+
+    While ``|linear.x| < TWIST_STILL`` the angle is undefined and ``phi_held`` is returned.
+    """
+    if abs(linear_x) < TWIST_STILL:
+        return phi_held
+    return math.atan(params.wheelbase * angular_z / linear_x)
+
+
+def steering_rate_towards(phi_command: float, phi: float, dt: float,
+                          params: CarParams) -> float:
+    """Return ``u2 = clamp((phi_command - phi) / dt, +-phi_rate_max)`` [rad/s] (base side)."""
+    limit = params.phi_rate_max
+    return min(max((phi_command - phi) / dt, -limit), limit)

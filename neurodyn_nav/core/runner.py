@@ -9,12 +9,16 @@ target has stopped spreading without reaching the robot, the target is reported 
 ``tracking='neural'|'conventional'``: see :func:`_run_tracking`; the planner's rollout is the
 controller's desired path, the controller drives the car model, and the car's pose is the
 planner's present location (paper section 1, last paragraph).
+
+The rules of a run (events, step counting, the judge, the progress check) are those of
+:mod:`neurodyn_nav.core.loop`, which the ROS scenario driver uses too; docs/closed_loop.md.
 """
 
 from dataclasses import dataclass
 import math
 import time
 
+from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
 from neurodyn_nav.core.planner import Planner
@@ -38,6 +42,10 @@ class RunOptions:
     cycle_period: float = 0.25   # planner cycle [s] (closed loop)
     max_time: float = 0.0        # simulated time limit [s] (closed loop; 0: from max_updates)
     goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal has reached
+    robot_radius: float = None   # [m] inflation when the scenario gives none (None: closed loop
+    #                              the parameter file's neural_field_planner.robot_radius, else 0)
+    required_movement_radius: float = 0.5  # [m] progress check (closed loop; Nav2's default)
+    movement_time_allowance: float = 10.0  # [s] (closed loop; Nav2's default)
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -56,18 +64,44 @@ class RunOptions:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be > 0, got {value!r}')
+        if self.robot_radius is not None and not (
+                math.isfinite(self.robot_radius) and self.robot_radius >= 0.0):
+            raise ValueError(f'robot_radius must be >= 0, got {self.robot_radius!r}')
+        loop.ProgressParams(self.required_movement_radius, self.movement_time_allowance)\
+            .validate()
         return self
+
+
+def clearance(scenario, options):
+    """
+    Return the obstacle inflation [m] of a run: the scenario's, else the options', else default.
+
+    The default is the packaged parameter file's ``neural_field_planner.robot_radius`` in closed
+    loop (the nodes' value: docs/closed_loop.md, decision 2) and 0 with ``tracking='none'``
+    (the robot sits exactly on the lattice).
+    """
+    if scenario.robot_radius is not None:
+        return float(scenario.robot_radius)
+    if options.robot_radius is not None:
+        return float(options.robot_radius)
+    if options.tracking == 'none':
+        return 0.0
+    from neurodyn_nav.core.config import packaged_params
+    return float(packaged_params().run_options.robot_radius)
 
 
 class Simulation:
     """A scenario's planner (world + field) and its pending events, shared by every mode."""
 
-    def __init__(self, scenario, field_params=None, *, horizon=12, goal_tolerance=0.0):
+    def __init__(self, scenario, field_params=None, *, horizon=12, goal_tolerance=0.0,
+                 robot_radius=None):
         """Load the scenario's map and set start and goal; raise ValueError on bad input."""
         self.scenario = scenario
         params = field_params or FieldParams()
         params = FieldParams(**{**params.__dict__, 'n_theta': scenario.headings})
-        self.planner = Planner(params, robot_radius=scenario.robot_radius, horizon=horizon,
+        if robot_radius is None:
+            robot_radius = scenario.robot_radius or 0.0
+        self.planner = Planner(params, robot_radius=robot_radius, horizon=horizon,
                                goal_tolerance=goal_tolerance)
         self.planner.set_map(load_map(scenario.map_path))
         self.world, self.field = self.planner.world, self.planner.field
@@ -83,53 +117,48 @@ class Simulation:
         except GoalError as error:
             raise GoalError(f'{scenario.path}: {error}') from None
         self.goal = goal
-        self._pending = list(scenario.events)
-        self.fired = []
+        self.events = loop.ScenarioEvents(scenario, self.world.geometry)
+        self.counter = loop.CellCounter(self.world.geometry, start.x, start.y)
+        self.fired = self.events.fired
 
     def fire_events(self, x, y, steps):
-        """Apply every pending event whose trigger the robot at (x, y) meets; return them."""
-        fired = []
-        for event in list(self._pending):
-            if not event.when.fires(x, y, steps):
-                continue
-            self._pending.remove(event)
-            note = {'step': steps, 'at': [round(x, 3), round(y, 3)]}
-            for box in event.add_obstacles:
-                self.world.add_box(box)
-            for box in event.remove_obstacles:
-                self.world.remove_box(box)
-            try:
-                self.field.set_obstacles(self.world.occupied())
-            except GoalError as error:
-                for box in event.add_obstacles:  # keep the target reachable: undo the event
-                    self.world.remove_box(box)
-                note['error'] = str(error)
+        """
+        Apply every pending event whose trigger the robot at (x, y) meets; return their notes.
+
+        The events' layer goes to :meth:`Planner.set_obstacles`, as the obstacles topic does in
+        the nodes: the world and the field get the same cells, and a layer that covers the goal
+        blocks it (the run then ends unreachable; nothing is undone).
+        """
+        fired = self.events.fire(x, y, steps, static_mask=self.world.static_mask)
+        for _, event, note in fired:
+            if event.add_obstacles or event.remove_obstacles:
+                if self.planner.set_obstacles(self.events.layer_data(), self.world.geometry):
+                    note['error'] = plan_states.GOAL_BLOCKED
             if event.goal is not None:
                 try:
                     self.planner.set_goal(event.goal.x, event.goal.y, event.goal.yaw)
                     self.goal = event.goal
                 except GoalError as error:
                     note['error'] = str(error)
-            note['add_obstacles'] = [list(b) for b in event.add_obstacles]
-            note['remove_obstacles'] = [list(b) for b in event.remove_obstacles]
-            if event.goal is not None:
-                note['goal'] = [event.goal.x, event.goal.y, event.goal.yaw]
-            fired.append(note)
-            self.fired.append(note)
-        return fired
+        return [note for _, _, note in fired]
 
     def in_obstacle(self, x, y):
         """Return True when (x, y) [m] is in an obstacle cell (not inflated) or off the map."""
-        cell = self.world.geometry.cell_of(x, y)
-        return cell is None or bool(self.world.raw_mask()[cell[1], cell[0]])
+        return self.world.in_obstacle(x, y)
 
 
 def run(scenario, *, field_params=None, options=None, tracking_params=None, car_params=None):
-    """Run a scenario headless; return the result mapping (see docs/runner.md)."""
+    """
+    Run a scenario headless; return the result mapping (README.md, "Headless runner").
+
+    Keys: reached, collided, unreachable, path, steps, path_length, wall_time_s, planner, and
+    in closed loop trajectory, commands, tracking_metrics, recoveries.
+    """
     options = (options or RunOptions()).validate()
     wall_start = time.perf_counter()
     tolerance = options.goal_tolerance if options.tracking != 'none' else 0.0
-    sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance)
+    sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance,
+                     robot_radius=clearance(scenario, options))
     if options.tracking == 'none':
         result = _run_lattice(sim, options)
     else:
@@ -141,6 +170,7 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
         'start': [scenario.start.x, scenario.start.y, scenario.start.yaw],
         'goal': [sim.goal.x, sim.goal.y, sim.goal.yaw],
         'events': sim.fired,
+        'robot_radius': sim.planner.robot_radius,
         'wall_time_s': round(time.perf_counter() - wall_start, 4),
         'planner': {'iterations': field.iterations,
                     'ms_per_update': round(field.ms_per_update, 4),
@@ -173,7 +203,7 @@ def _run_lattice(sim, options):
     scenario_limit = sim.scenario.max_steps or options.max_steps
     while steps < scenario_limit and field.iterations < limit:
         x, y, _ = poses[-1]
-        sim.fire_events(x, y, steps)
+        sim.fire_events(x, y, sim.counter.steps)
         if field.at_target(present):
             reached = True
             break
@@ -189,6 +219,7 @@ def _run_lattice(sim, options):
         neurons.append(present)
         poses.append(field.pose_of(present))
         steps += 1
+        sim.counter.update(poses[-1][0], poses[-1][1])
         collided |= sim.in_obstacle(poses[-1][0], poses[-1][1])
     reached = reached or field.at_target(present)
     return {
@@ -204,30 +235,36 @@ def _run_tracking(sim, options, tracking_params, car_params):
     """
     Close the loop: planner cycles, the controller follows the rollout, the car moves.
 
-    Every ``cycle_period`` [s] of simulated time the planner's present location is set to the
-    car's pose (nearest neuron), the network runs ``cycle_updates`` updates and the rollout of
-    ``horizon`` steps becomes the controller's path. Between cycles the controller and the car
-    are integrated with ``control_dt``. The run ends when the car's neuron is the target, when
-    the target is unreachable, or after ``max_time`` simulated seconds.
+    Every ``cycle_period`` [s] of simulated time the planner's present location follows the
+    car's pose (:meth:`Planner.track_pose`), the network runs ``cycle_updates`` updates and the
+    rollout of ``horizon`` steps becomes the controller's path. Between cycles the controller
+    and the car are integrated with ``control_dt``; events fire and the judge
+    (:func:`neurodyn_nav.core.loop.judge`) rules after every car step. The run ends when the
+    planner reports the goal reached, when the target is unreachable, on a collision, or after
+    ``max_time`` simulated seconds. While the planner plans, the progress check
+    (:class:`neurodyn_nav.core.loop.ProgressChecker`) watches the car; when it fails, the
+    recovery replans from where the car stands (docs/closed_loop.md, decision 4).
     """
     car = car_params or CarParams()
     params = tracking_params or TrackingParams()
     params = TrackingParams(**{**params.__dict__, 'kind': options.tracking})
     controller = TrackingController(params, car)
     planner, field = sim.planner, sim.field
+    progress = loop.ProgressChecker(loop.ProgressParams(options.required_movement_radius,
+                                                        options.movement_time_allowance))
     start = sim.scenario.start
     state = CarState(start.x, start.y, start.yaw, 0.0)
     poses, trajectory, commands, errors = [], [[0.0, state.x, state.y, state.yaw]], [], []
     collided = reached = unreachable = False
-    t, next_cycle, travelled, cycles = 0.0, 0.0, 0.0, 0
+    t, next_cycle, travelled, cycles, recoveries = 0.0, 0.0, 0.0, 0, 0
     limit = _max_updates(sim, options)
     max_time = options.max_time or (limit * options.cycle_period / options.cycle_updates)
     scenario_limit = sim.scenario.max_steps or options.max_steps
-    while t < max_time and field.iterations < limit and len(poses) <= scenario_limit:
+    while t < max_time and field.iterations < limit and \
+            not loop.timed_out(sim.counter.steps, scenario_limit, t, None):
         if t >= next_cycle - 1e-9:
             next_cycle += options.cycle_period
             cycles += 1
-            sim.fire_events(state.x, state.y, max(0, len(poses) - 1))
             planner.track_pose(state.x, state.y, state.yaw)
             status = planner.cycle(options.cycle_updates)
             if status.state == plan_states.REACHED:
@@ -237,10 +274,18 @@ def _run_tracking(sim, options, tracking_params, car_params):
                 unreachable = True
                 break
             if status.state == plan_states.PLANNING:
-                if not poses or poses[-1] != status.command:
-                    poses.append(status.command)
-                controller.set_path(np.asarray(status.plan, dtype=float))
+                if not progress.check(state.x, state.y, t):
+                    recoveries += 1
+                    progress.reset()
+                    planner.recover(state.x, state.y, state.yaw)
+                    controller.reset()
+                    status = planner.cycle(0)
+                if status.state == plan_states.PLANNING:
+                    if not poses or poses[-1] != status.command:
+                        poses.append(status.command)
+                    controller.set_path(np.asarray(status.plan, dtype=float))
             else:
+                progress.reset()  # waiting is not a lack of progress
                 controller.set_path(np.zeros((0, 3)))
         command = controller.command(state, options.control_dt)
         previous = state
@@ -250,7 +295,10 @@ def _run_tracking(sim, options, tracking_params, car_params):
         trajectory.append([round(t, 4), state.x, state.y, state.yaw])
         commands.append([travelled, command.u1, command.u2_raw, command.u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
-        collided |= sim.in_obstacle(state.x, state.y)
+        sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
+        if loop.judge(sim.world, state.x, state.y, state.yaw, None) == loop.COLLIDED:
+            collided = True
+            break
     if poses:
         poses.insert(0, field.pose_of(field.neuron_of(start.x, start.y, start.yaw)))
     metrics = {}
@@ -261,6 +309,7 @@ def _run_tracking(sim, options, tracking_params, car_params):
         'reached': reached, 'collided': collided, 'unreachable': unreachable,
         'path': [[round(v, 6) for v in pose] for pose in poses],
         'steps': max(0, len(poses) - 1), 'cycles': cycles, 'time_s': round(t, 4),
+        'cells_entered': sim.counter.steps, 'recoveries': recoveries,
         'path_length': round(travelled, 6),
         'command_path_length': round(_path_length(poses), 6),
         'trajectory': [[round(v, 5) for v in row] for row in trajectory],

@@ -6,7 +6,8 @@ The format (a contract other tools rely on; docs/scenarios.md)::
     name: house-door-closed
     map: house.yaml                       # map_server YAML, relative to this file
     headings: 24                          # optional, default 24
-    robot_radius: 1.0                     # optional [m], obstacle inflation, default 0
+    robot_radius: 1.0                     # optional [m], obstacle inflation (default:
+                                          # the parameter file's, docs/closed_loop.md)
     start: {x: 5.0, y: 5.0, yaw: 1.5708}  # map frame: metres, radians (REP 103)
     goal: {x: 40.0, y: 25.0, yaw: 0.0}    # yaw may be left out: any heading will do
     max_steps: 2000                       # optional
@@ -43,7 +44,7 @@ class Trigger:
 
     near: tuple = None       # (x, y) [m]
     within: float = 1.0      # [m]
-    after_steps: int = None  # command steps since the start
+    after_steps: int = None  # cells the robot has entered since the start
 
     def fires(self, x, y, steps):
         """Return True when the robot at (x, y) [m] after ``steps`` steps meets the trigger."""
@@ -72,7 +73,7 @@ class Scenario:
     start: Pose
     goal: Pose
     headings: int = 24
-    robot_radius: float = 0.0  # [m]
+    robot_radius: float = None  # [m] None: not given (the parameter file's clearance)
     max_steps: int = None
     events: tuple = field(default_factory=tuple)
 
@@ -167,8 +168,10 @@ def load_scenario(path):
         headings = spec.get('headings', 24)
         if isinstance(headings, bool) or not isinstance(headings, int) or not 4 <= headings <= 360:
             raise ScenarioError(f'headings: must be an integer in [4, 360], got {headings!r}')
-        radius = _number(spec.get('robot_radius', 0.0), 'robot_radius')
-        if radius < 0.0:
+        radius = spec.get('robot_radius')
+        if radius is not None:
+            radius = _number(radius, 'robot_radius')
+        if radius is not None and radius < 0.0:
             raise ScenarioError(f'robot_radius: must be >= 0, got {radius}')
         max_steps = spec.get('max_steps')
         if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)

@@ -17,6 +17,13 @@ import yaml
 FREE = 0
 OCCUPIED = 100
 UNKNOWN = -1
+#: An occupancy value from this up is an obstacle (nav_msgs/OccupancyGrid, map_server, Nav2).
+OCCUPIED_THRESHOLD = 50
+
+
+def occupied_cells(data):
+    """Return the bool mask ``data >= OCCUPIED_THRESHOLD`` of an occupancy grid ``[iy, ix]``."""
+    return np.asarray(data) >= OCCUPIED_THRESHOLD
 
 
 class MapError(ValueError):
@@ -99,7 +106,7 @@ class OccupancyMap:
 
     def obstacle_mask(self, *, unknown_is_obstacle=True):
         """Return a bool array ``[iy, ix]``: True where the cell is an obstacle."""
-        mask = self.data >= 50
+        mask = occupied_cells(self.data)
         if unknown_is_obstacle:
             mask |= self.data < 0
         return mask
@@ -277,7 +284,7 @@ def save_map(yaml_path, occupancy_map, *, image_name=None):
     geometry = occupancy_map.geometry
     pixels = np.full(occupancy_map.data.shape, 205, dtype=np.uint8)
     pixels[occupancy_map.data == FREE] = 254
-    pixels[occupancy_map.data >= 50] = 0
+    pixels[occupied_cells(occupancy_map.data)] = 0
     pixels = np.flipud(pixels)
     header = f'P5\n# neurodyn_nav map\n{geometry.nx} {geometry.ny}\n255\n'.encode()
     (yaml_path.parent / image_name).write_bytes(header + pixels.tobytes())
@@ -306,7 +313,7 @@ class World:
         shape = self._static.shape
         self._added = np.zeros(shape, dtype=bool)
         self._removed = np.zeros(shape, dtype=bool)
-        self._occupied = None
+        self._occupied = self._raw = None
 
     @property
     def static_mask(self):
@@ -320,7 +327,9 @@ class World:
 
     def raw_mask(self):
         """Obstacle cells before inflation: ``(static and not removed) or added``."""
-        return (self._static & ~self._removed) | self._added
+        if self._raw is None:
+            self._raw = (self._static & ~self._removed) | self._added
+        return self._raw
 
     def occupied(self):
         """Obstacle cells after inflation by the robot radius (cached until the layers change)."""
@@ -336,7 +345,7 @@ class World:
             return 0
         self._added[cells] = True
         self._removed[cells] = False
-        self._occupied = None
+        self._occupied = self._raw = None
         return int(self._added[cells].size)
 
     def remove_box(self, box):
@@ -346,7 +355,7 @@ class World:
             return 0
         self._added[cells] = False
         self._removed[cells] = True
-        self._occupied = None
+        self._occupied = self._raw = None
         return int(self._added[cells].size)
 
     def set_dynamic(self, mask):
@@ -356,12 +365,37 @@ class World:
             raise MapError(f'dynamic layer has shape {mask.shape}, expected {self._static.shape}')
         self._added = mask.copy()
         self._removed[:] = False
-        self._occupied = None
+        self._occupied = self._raw = None
+
+    def set_layer(self, data, geometry):
+        """
+        Replace the dynamic layer with an occupancy grid ``data`` [iy, ix] in ``geometry``.
+
+        Cells of ``OCCUPIED_THRESHOLD`` or more are obstacles; a grid in another geometry is
+        resampled onto the map's (:func:`resample`). An empty grid clears the layer.
+        """
+        data = np.asarray(data)
+        if data.shape != (geometry.ny, geometry.nx):
+            raise MapError(f'obstacle grid data has shape {data.shape}, expected '
+                           f'{(geometry.ny, geometry.nx)}')
+        if geometry != self.geometry:
+            data = resample(data, geometry, self.geometry)
+        self.set_dynamic(occupied_cells(data))
 
     def is_free(self, x, y):
         """Return True when (x, y) [m] is inside the map and not an (inflated) obstacle."""
         cell = self.geometry.cell_of(x, y)
         return cell is not None and not self.occupied()[cell[1], cell[0]]
+
+    def in_obstacle(self, x, y):
+        """
+        Return True when (x, y) [m] is in an obstacle cell (not inflated) or off the map.
+
+        The one collision test of the closed loop: the headless runner, the simulator node and
+        the scenario driver all judge the car's reference point (the rear axle) with it.
+        """
+        cell = self.geometry.cell_of(x, y)
+        return cell is None or bool(self.raw_mask()[cell[1], cell[0]])
 
 
 def resample(data, source, target):
