@@ -12,7 +12,7 @@ export MPLBACKEND := Agg
 
 ACTIVATE := source $(VENV)/bin/activate && source install/setup.bash
 
-.PHONY: venv build demo demo-headless test bench figures clean
+.PHONY: venv build demo demo-headless test bench suite figures clean
 
 venv: $(VENV)/.installed
 
@@ -42,6 +42,9 @@ test: build
 
 bench: build
 	$(ACTIVATE) && python -m neurodyn_nav bench
+
+suite: build
+	$(ACTIVATE) && python -m neurodyn_nav suite --doc docs/closed_loop.md --plot docs/figures/suite_worst.png
 
 figures: build
 	mkdir -p docs/figures

@@ -12,6 +12,7 @@ _COMMANDS = {
     'run': ('neurodyn_nav.cli.run', 'headless closed loop on a scenario file (JSON + PNG)'),
     'demo': ('neurodyn_nav.cli.demo', 'the main demo (see README)'),
     'bench': ('neurodyn_nav.cli.bench', 'planner and controller benchmarks that print figures'),
+    'suite': ('neurodyn_nav.cli.suite', 'closed loop over 100+ generated worlds (a table)'),
     'figures': ('neurodyn_nav.cli.figures', 'write the documentation figures'),
     'bag-report': ('neurodyn_nav.bag.report', 'summarise and plot a rosbag2 bag (no rclpy)'),
 }
