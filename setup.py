@@ -45,6 +45,7 @@ setup(
             'obstacles = neurodyn_nav.ros.obstacles:main',
             'record = neurodyn_nav.bag.record:main',
             'replay = neurodyn_nav.bag.replay:main',
+            'reproduce = neurodyn_nav.cli.reproduce:main',
         ],
     },
 )

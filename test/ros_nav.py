@@ -14,6 +14,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from neurodyn_nav.bag.compare import path_deviation  # noqa: F401 (one implementation)
 from neurodyn_nav.core.world import load_map
 from neurodyn_nav.ros import convert, params
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
@@ -95,21 +96,6 @@ def boxes_msg(geometry, boxes, node) -> OccupancyGrid:
     for box in boxes:
         layer.add(box)
     return layer.to_msg(frame_id='map', stamp=node.get_clock().now().to_msg())
-
-
-def path_deviation(path, reference) -> float:
-    """Return the largest distance [m] of a point of ``path`` (N, 2) to polyline ``reference``."""
-    path = np.asarray(path, dtype=float)
-    ref = np.asarray(reference, dtype=float)
-    a, b = ref[:-1], ref[1:]
-    d = b - a
-    length2 = np.maximum((d ** 2).sum(axis=1), 1e-18)
-    worst = 0.0
-    for p in path:
-        t = np.clip(((p - a) * d).sum(axis=1) / length2, 0.0, 1.0)
-        foot = a + t[:, None] * d
-        worst = max(worst, float(np.sqrt(((foot - p) ** 2).sum(axis=1)).min()))
-    return worst
 
 
 def path_length(points) -> float:

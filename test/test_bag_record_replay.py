@@ -2,7 +2,9 @@
 ``record`` and ``replay`` as real processes.
 
 The recorder loses nothing on a reliable topic at a high rate and closes a readable bag on SIGINT
-and SIGTERM; it never overwrites a bag. Replay keeps the recorded timing (scaled by ``--rate``)
+and SIGTERM; it never overwrites a bag. It subscribes to the system's topics before they have a
+publisher (a one-shot initial pose is in the bag) and subscribes again to match a publisher that
+offers less (best effort, volatile). Replay keeps the recorded timing (scaled by ``--rate``)
 and QoS (a late transient-local subscriber still gets the map), honours ``--topics``,
 ``--remap``, ``--start-offset`` and ``--loop``, reads bags as Jazzy's ``ros2 bag record`` writes
 them (mcap and sqlite3, QoS as YAML list or string), and fails clearly on a bad bag.
@@ -13,6 +15,7 @@ import signal
 import subprocess
 import time
 
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from neurodyn_nav.bag import common
 import numpy as np
@@ -146,6 +149,55 @@ def test_record_refuses_to_overwrite(tmp_path):
     assert done.returncode == 1
     assert 'already exists' in done.stderr and 'never overwrites' in done.stderr
     assert sorted(path.name for path in bag.iterdir()) == ['keep.txt']
+
+
+def _wait(predicate, process, what: str, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if process.poll() is not None:
+            pytest.fail(f'record exited early:\n{process.stdout.read()}')
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out waiting until {what}')
+        time.sleep(0.02)
+
+
+def test_record_keeps_a_one_shot_message_and_adapts_to_offers(node, tmp_path):
+    bag = tmp_path / 'oneshot'
+    process = start('record', '-o', bag)
+    try:
+        # subscribed to initialpose while nobody publishes it
+        _wait(lambda: node.count_subscribers('/initialpose') > 0, process,
+              'record subscribes to /initialpose')
+        initial = node.create_publisher(PoseWithCovarianceStamped, 'initialpose', 10)
+        _wait(lambda: initial.get_subscription_count() > 0, process, 'the initial pose matches')
+        initial.publish(PoseWithCovarianceStamped())  # once, as the scenario driver does
+        assert initial.wait_for_all_acked(Duration(seconds=5.0))
+        # as `ros2 topic pub` by default: a volatile map; and a best-effort odometry
+        volatile_map = node.create_publisher(OccupancyGrid, 'map', QoSProfile(depth=1))
+        best_effort = node.create_publisher(
+            Odometry, 'odom', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        _wait(lambda: volatile_map.get_subscription_count() > 0 and
+              best_effort.get_subscription_count() > 0, process,
+              'record subscribes again to match the volatile map and the best-effort odom')
+        volatile_map.publish(OccupancyGrid())
+        assert volatile_map.wait_for_all_acked(Duration(seconds=5.0))
+        for _ in range(20):
+            best_effort.publish(Odometry())
+            time.sleep(0.01)
+        time.sleep(0.5)
+        code, output = stop(process)
+    finally:
+        for publisher in list(node.publishers):
+            node.destroy_publisher(publisher)
+    print(output)
+    assert code == 0
+    topics = bag_topics(bag)
+    assert topics['/initialpose']['count'] == 1
+    assert topics['/map']['count'] == 1
+    assert topics['/odom']['count'] >= 18  # best effort on loopback: nearly all
+    assert topics['/map']['offered_qos_profiles'][0]['durability'] == 'volatile'
+    assert topics['/odom']['offered_qos_profiles'][0]['reliability'] == 'best_effort'
+    assert topics['/initialpose']['type_description_hash'].startswith('RIHS01_')
 
 
 def replay_messages(count: int = ODOM_COUNT):

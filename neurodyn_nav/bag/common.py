@@ -39,6 +39,9 @@ DEFAULT_TOPICS = (
 
 #: The inputs of a run: everything ``reproduce`` replays into fresh nodes.
 INPUT_TOPICS = ('map', 'obstacles', 'goal_pose', 'initialpose')
+#: Key in a bag's metadata ``custom_data``: the run's parameters, JSON ``{node: {name: value}}``
+#: (the parameter file with the launcher's overrides), so that ``reproduce`` starts alike nodes.
+PARAMETERS_KEY = 'neurodyn_nav.parameters'
 
 #: rosbag2's QoS time for "infinite" (RMW_DURATION_INFINITE), as Jazzy writes it.
 _INFINITE_NS = 2**63 - 1

@@ -15,6 +15,7 @@ _COMMANDS = {
     'suite': ('neurodyn_nav.cli.suite', 'closed loop over 100+ generated worlds (a table)'),
     'figures': ('neurodyn_nav.cli.figures', 'write the documentation figures'),
     'bag-report': ('neurodyn_nav.bag.report', 'summarise and plot a rosbag2 bag (no rclpy)'),
+    'reproduce': ('neurodyn_nav.cli.reproduce', 'run a recorded bag again, compare the two runs'),
 }
 
 

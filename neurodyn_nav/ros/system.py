@@ -2,10 +2,12 @@
 A small launcher: the nodes of one run as processes (launch_ros is not installable here).
 
 :class:`System` starts ``record`` (optional), ``simulator``, ``controller``, ``planner`` and
-``scenario`` from the install tree (the console scripts ``ros2 run`` would start) with the
-parameter file and per-node overrides, each with DDS kept on this machine, and stops them in
-order: first the scenario driver and the planner, then the controller (its last command is a
-zero Twist), the simulator, and the recorder last, so that the bag holds the whole run.
+``scenario`` (or, to reproduce a run, ``replay`` of its inputs) from the install tree (the
+console scripts ``ros2 run`` would start) with the parameter file and per-node overrides, each
+with DDS kept on this machine, and stops them in order: first the driver (or the replay) and
+the planner, then the controller (its last command is a zero Twist), the simulator, and the
+recorder last, so that the bag holds the whole run. The bag's metadata keeps the run's
+parameters (``custom_data``, :data:`neurodyn_nav.bag.common.PARAMETERS_KEY`).
 """
 
 import json
@@ -17,7 +19,8 @@ import sys
 import threading
 import time
 
-from neurodyn_nav.ros.params import node_arguments, NODES
+from neurodyn_nav.bag.common import PARAMETERS_KEY
+from neurodyn_nav.ros.params import merge, node_arguments, NODES, read_params_file
 
 PACKAGE = 'neurodyn_nav'
 
@@ -84,14 +87,17 @@ class System:
     """The processes of one run; use as a context manager (stops everything on exit)."""
 
     def __init__(self, *, scenario, params_file, overrides: dict, log_dir,
-                 bag=None, echo=None) -> None:
+                 bag=None, echo=None, replay=None) -> None:
         """
         Prepare a run of ``scenario`` (a file) with ``params_file`` and per-node ``overrides``.
 
         ``bag``: record the run into this new folder. ``log_dir``: each process's output goes
         to ``<log_dir>/<name>.log``. ``echo(line)`` gets the scenario driver's output lines.
+        ``replay``: instead of the scenario driver, start ``replay`` with these arguments
+        (``scenario`` is then None).
         """
-        self.scenario = pathlib.Path(scenario)
+        self.scenario = None if scenario is None else pathlib.Path(scenario)
+        self.replay = replay
         self.params_file = pathlib.Path(params_file)
         self.overrides = overrides
         self.log_dir = pathlib.Path(log_dir)
@@ -113,16 +119,26 @@ class System:
         self.processes[name] = process
         return process
 
+    def parameters(self) -> dict:
+        """Return the run's parameters ``{node: {name: value}}``: the file and the overrides."""
+        return merge(read_params_file(self.params_file), self.overrides)
+
     def start(self) -> None:
-        """Start the recorder (if any), the three nodes, then the scenario driver."""
+        """Start the recorder (if any), the three nodes, then the driver (or the replay)."""
         if self.bag is not None:
-            self._spawn('record', ['-o', self.bag])
+            process = self._spawn('record', [
+                '-o', self.bag,
+                '--custom-data', f'{PARAMETERS_KEY}={json.dumps(self.parameters())}'])
+            wait_for_log(pathlib.Path(process.log.name), process)
         for name in ('simulator', 'controller', 'planner'):
             process = self._spawn(name, node_arguments(NODES[name], self.params_file,
                                                        self.overrides))
             wait_for_log(pathlib.Path(process.log.name), process)
         if self.bag is not None:
             time.sleep(0.5)  # the recorder sees the nodes' publishers before the map goes out
+        if self.replay is not None:
+            self._spawn('replay', self.replay)
+            return
         driver = self._spawn('scenario', [self.scenario] + node_arguments(
             NODES['scenario'], self.params_file, self.overrides), pipe=True)
         self._reader = threading.Thread(target=self._read_driver, args=(driver,), daemon=True)
@@ -149,15 +165,23 @@ class System:
         deadline = None if timeout is None else time.monotonic() + timeout
         driver = self.processes['scenario']
         while driver.poll() is None:
-            for name, process in self.processes.items():
-                if name != 'scenario' and process.poll() is not None:
-                    raise RuntimeError(f'{name} exited with code {process.returncode}; see '
-                                       f'{self.log_dir / (name + ".log")}')
+            self.check(but='scenario')
             if deadline is not None and time.monotonic() > deadline:
                 return None
             time.sleep(0.1)
         self._reader.join(timeout=5.0)
         return driver.returncode
+
+    def check(self, *, but: str = None) -> None:
+        """
+        Raise RuntimeError if a process (other than ``but``) has ended.
+
+        :raises RuntimeError: naming the process, its exit code and its log.
+        """
+        for name, process in self.processes.items():
+            if name != but and process.poll() is not None:
+                raise RuntimeError(f'{name} exited with code {process.returncode}; see '
+                                   f'{self.log_dir / (name + ".log")}')
 
     def stop(self, timeout: float = 10.0) -> dict:
         """
@@ -167,7 +191,7 @@ class System:
         Ctrl-C meanwhile skips to SIGTERM, so that the recorder still closes its bag.
         """
         codes = {}
-        for name in ('scenario', 'planner', 'controller', 'simulator', 'record'):
+        for name in ('scenario', 'replay', 'planner', 'controller', 'simulator', 'record'):
             process = self.processes.get(name)
             if process is None:
                 continue

@@ -1,0 +1,142 @@
+"""
+``neurodyn-nav reproduce``: a run that the demo launcher records is run again from its bag.
+
+The launcher records study 4.1 (open map, no obstacles) at 4 times the paper's speed; the bag
+holds every input of the run (map, obstacle layer, goals, the driver's one initial pose) and the
+run's parameters. ``reproduce`` replays only the inputs into fresh nodes and records the new run:
+both runs reach the goal without a collision, and their trajectories lie within
+``DISTANCE_BOUND`` of each other (docs/bags.md). The comparison's reading of a bag is checked on
+a written bag too.
+"""
+
+import json
+import math
+import subprocess
+
+from neurodyn_nav.bag import common, compare
+import numpy as np
+import pytest
+from ros_nav import SCENARIOS
+from ros_util import executable
+from test_bag_report import odom_msg, status_msg, write_bag
+
+# Real processes in real time on a 2-core machine: a run that misses a deadline once is run again
+# once (pytest-rerunfailures); a second miss fails.
+pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
+#: [m] largest distance between the recorded and the reproduced trajectories of study 4.1 at
+#: speed 4 (measured 0.1 to 0.2 m: docs/bags.md). The timing of the processes is not replayed:
+#: where the robot is, between two planner cycles, when the activity reaches it differs a little.
+DISTANCE_BOUND = 0.5
+SPEED = 4.0
+
+
+def _json_line(output: str) -> dict:
+    return json.loads([line for line in output.splitlines() if line.startswith('{')][-1])
+
+
+@pytest.fixture(scope='module')
+def demo_bag(tmp_path_factory):
+    """Record study 4.1 with the demo launcher; return the bag."""
+    out = tmp_path_factory.mktemp('demo')
+    done = subprocess.run(
+        executable('neurodyn-nav') + ['demo', '--out', str(out), '--speed', str(SPEED),
+                                      '--scenario', str(SCENARIOS / 'study41_free.yaml')],
+        capture_output=True, text=True, timeout=180)
+    print(done.stdout[-3000:], done.stderr[-3000:])
+    assert done.returncode == 0, 'the demo run did not reach its goal'
+    bags = [path for path in out.iterdir() if (path / 'metadata.yaml').is_file()]
+    assert len(bags) == 1, list(out.iterdir())
+    return bags[0]
+
+
+def test_the_demo_bag_holds_every_input(demo_bag):
+    run = compare.read_run(demo_bag)
+    assert run.inputs.get('map') == 1 and run.inputs.get('obstacles', 0) >= 1
+    assert run.inputs.get('initialpose', 0) >= 1, 'the one-shot initial pose is not in the bag'
+    assert run.inputs.get('goal_pose', 0) >= 1
+    assert run.parameters['robot_simulator']['v_max'] == pytest.approx(SPEED)
+    x, y, yaw = run.initial_poses[0][1:]
+    assert (x, y, yaw) == pytest.approx((5.0, 5.0, 0.0), abs=1e-6)
+
+
+def test_reproduce_the_demo_run(demo_bag, tmp_path):
+    out = tmp_path / 'reproduced'
+    done = subprocess.run(executable('neurodyn-nav') + ['reproduce', str(demo_bag), '--out',
+                                                        str(out), '--json'],
+                          capture_output=True, text=True, timeout=180)
+    print(done.stdout[-4000:], done.stderr[-3000:])
+    assert done.returncode == 0
+    result = _json_line(done.stdout)
+    for name in ('recorded', 'reproduced'):
+        assert result[name]['reached'] and not result[name]['collided'], result[name]
+        assert result[name]['goal_distance'] <= 1.0
+    assert result['trajectory_distance'] <= DISTANCE_BOUND
+    assert abs(result['path_length_difference']) <= 2.0 * DISTANCE_BOUND
+    assert result['reproduced']['inputs'] == result['recorded']['inputs']
+    for line in ('reached', 'collisions', 'final pose', 'path length [m]',
+                 'largest distance between the trajectories'):
+        assert line in done.stdout
+    assert (out / 'comparison.png').is_file() and (out / 'bag' / 'metadata.yaml').is_file()
+
+
+def test_reproduce_refuses_a_bag_without_an_initial_pose(tmp_path):
+    bag = write_bag(tmp_path / 'no_start', [
+        ('/odom', 'nav_msgs/msg/Odometry', 0.1 * i, odom_msg(0.1 * i, float(i), 0.0))
+        for i in range(3)])
+    done = subprocess.run(executable('neurodyn-nav') + ['reproduce', str(bag)],
+                          capture_output=True, text=True, timeout=60)
+    print(done.stdout, done.stderr)
+    assert done.returncode == 2
+    assert 'no map and no goal_pose and no initialpose message' in done.stderr
+    assert 'docs/bags.md' in done.stderr and 'Traceback' not in done.stderr
+
+
+def test_trajectory_distance():
+    line = np.array([[0.0, 0.0], [10.0, 0.0]])
+    shifted = line + [0.0, 0.3]
+    longer = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 4.0]])
+    assert compare.trajectory_distance(line, shifted) == pytest.approx(0.3)
+    assert compare.trajectory_distance(line, longer) == pytest.approx(4.0)  # both ways
+    assert compare.path_deviation(line, longer) == pytest.approx(0.0)
+    assert compare.trajectory_distance(line, line[:0]) == math.inf
+
+
+def _status(t, message, goal):
+    """Return a planner status ``message`` about ``goal`` ('x y yaw')."""
+    msg = status_msg(t, message)
+    msg.status[0].values = [common.typestore().types['diagnostic_msgs/msg/KeyValue'](
+        key='goal', value=goal)]
+    return msg
+
+
+def _goal(t, x, y):
+    """Return a goal_pose at (x, y) without a heading (a zero quaternion)."""
+    types = common.typestore().types
+    pose = types['geometry_msgs/msg/Pose'](
+        position=types['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
+        orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=0.0))
+    return types['geometry_msgs/msg/PoseStamped'](header=odom_msg(t, x, y).header, pose=pose)
+
+
+def test_read_run_judges_the_last_goal(tmp_path):
+    """A planner 'reached' for the first goal does not count; the run counts from the goal."""
+    messages = [('/odom', 'nav_msgs/msg/Odometry', 0.1 * i, odom_msg(0.1 * i, float(i), 0.0))
+                for i in range(30)]  # x = 10 t [m]
+    messages += [
+        ('/goal_pose', 'geometry_msgs/msg/PoseStamped', 0.5, _goal(0.5, 10.0, 0.0)),
+        ('/planner_status', 'diagnostic_msgs/msg/DiagnosticArray', 1.2,
+         _status(1.2, 'reached', '10.000 0.000 any')),
+        ('/goal_pose', 'geometry_msgs/msg/PoseStamped', 1.5, _goal(1.5, 25.0, 0.0)),
+        ('/planner_status', 'diagnostic_msgs/msg/DiagnosticArray', 2.2,
+         _status(2.2, 'reached', '25.000 0.000 any')),
+    ]
+    run = compare.read_run(write_bag(tmp_path / 'two_goals', messages))
+    assert run.goal == (25.0, 0.0, None)
+    assert run.inputs == {'goal_pose': 2}
+    # the planner reports the last goal reached at 2.2 s, before the robot is within 1 m of it
+    # (x = 24 m at 2.4 s): 1.7 s after the run began with the first goal
+    assert run.reached_at == pytest.approx(1.7)
+    assert not run.collided
+    assert run.path_length == pytest.approx(24.0)  # from x = 5 m (0.5 s) to x = 29 m
+    assert run.trajectory()[0] == pytest.approx([5.0, 0.0])
