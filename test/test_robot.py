@@ -142,3 +142,64 @@ def test_bad_step_arguments_raise():
     with pytest.raises(ValueError):
         step(CarState(0.0, 0.0, 0.0), float('nan'), 0.0, 0.1, car)
     assert step(CarState(1.0, 2.0, 3.0, 0.1), 1.0, 1.0, 0.0, car) == CarState(1.0, 2.0, 3.0, 0.1)
+
+
+def _drive(conversion, *, control_dt, sim_dt, seconds=25.0):
+    """Follow an S-shaped path with the neural controller; return the (x, y) trajectory."""
+    from neurodyn_nav.core import robot
+    from neurodyn_nav.core.tracking import TrackingController, TrackingParams
+    car = CarParams()
+    s = np.linspace(0.0, 20.0, 81)
+    path = np.column_stack([s, 2.0 * np.sin(s / 3.0), np.arctan2(2.0 / 3.0 * np.cos(s / 3.0),
+                                                                 1.0)])
+    controller = TrackingController(TrackingParams(kind='neural'), car)
+    controller.set_path(path)
+    state = CarState(0.0, 0.3, 0.2, 0.0)
+    phi_controller, phi_command, twist = 0.0, 0.0, (0.0, 0.0)
+    out, t, next_control = [], 0.0, 0.0
+    while t < seconds:
+        if t >= next_control - 1e-12:
+            next_control += control_dt
+            command = controller.command(CarState(state.x, state.y, state.yaw,
+                                                  phi_controller if conversion else state.phi),
+                                         control_dt)
+            if conversion:  # the controller node's side: phi state, Twist
+                phi_controller = robot.steer(phi_controller, command.u2, control_dt, car)
+                twist = robot.twist_from_steering(command.u1, phi_controller, car)
+            else:
+                u1, u2 = command.u1, command.u2
+        if conversion:  # the simulator node's side: Twist -> phi command -> steering rate
+            phi_command = robot.steering_from_twist(*twist, phi_command, car)
+            u1, u2 = twist[0], robot.steering_rate_towards(phi_command, state.phi, sim_dt, car)
+        state = step(state, u1, u2, sim_dt, car)
+        t += sim_dt
+        out.append((state.x, state.y))
+    return np.asarray(out)
+
+
+def test_twist_conversion_gives_the_headless_trajectory():
+    """
+    The nodes' Twist <-> (u1, phi, u2) conversion drives the car as the headless loop does.
+
+    At one rate (controller = simulator = 100 Hz) the trajectories agree within 1e-6 m; at the
+    nodes' rates (controller 50 Hz, simulator 100 Hz) within 0.01 m over 25 m of an S-curve
+    (the headless loop at 50 Hz is the reference: the simulator reaches each new steering
+    angle in one of its own steps instead of ramping over the controller's period).
+    """
+    same = np.abs(_drive(True, control_dt=0.01, sim_dt=0.01)
+                  - _drive(False, control_dt=0.01, sim_dt=0.01)).max()
+    nodes = np.abs(_drive(True, control_dt=0.02, sim_dt=0.01)
+                   - _drive(False, control_dt=0.02, sim_dt=0.01)).max()
+    print(f'conversion vs headless: {same:.2e} m at one rate, {nodes:.4f} m at the nodes rates')
+    assert same < 1e-6
+    assert nodes < 0.01
+
+
+def test_steering_from_twist_holds_when_still():
+    from neurodyn_nav.core import robot
+    car = CarParams()
+    assert robot.steering_from_twist(0.0, 0.3, 0.2, car) == 0.2
+    v, w = robot.twist_from_steering(0.5, 0.3, car)
+    assert robot.steering_from_twist(v, w, 0.0, car) == pytest.approx(0.3)
+    assert robot.steer(0.5, 10.0, 0.1, car) == car.phi_max
+    assert robot.steering_rate_towards(1.0, 0.0, 0.01, car) == car.phi_rate_max

@@ -8,6 +8,7 @@ controller and simulator nodes reproduces it: the same goal is reached without a
 the path stays within ``REPRODUCE_TOLERANCE`` of the recorded one (issue 5, section 3).
 """
 
+import math
 import re
 import time
 
@@ -99,7 +100,8 @@ def test_study41_v_obstacles_published_mid_run():
     assert code == 0
     assert len(summary['events_fired']) == 1, 'the V was never placed'
     x, y = summary['events_fired'][0]['at']
-    assert abs(x - 18.5) <= 0.8 and abs(y - 15.5) <= 0.8
+    trigger = load_scenario(SCENARIOS / 'study41_v.yaml').events[0].when
+    assert math.hypot(x - trigger.near[0], y - trigger.near[1]) <= trigger.within + 0.05
     assert re.search(r'obstacles: [1-9][0-9]* occupied cells', outputs['planner'][1])
 
 

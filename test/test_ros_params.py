@@ -125,6 +125,14 @@ def test_out_of_range_and_read_only_values_are_refused_at_run_time(node):
 
 
 def test_declared_names_match_the_file_and_node_only(node):
+    """
+    One source for each default: the nodes declare the core dataclasses' defaults, and the file.
+
+    Every name in the file is declared with the value the file gives as its default (so a node
+    started without the file behaves as with it); the planner's model parameters are generated
+    from FieldParams, so a FieldParams field the file does not list yet is declared all the
+    same, with the dataclass default.
+    """
     from neurodyn_nav.ros.controller_node import ControllerNode
     from neurodyn_nav.ros.planner_node import PlannerNode
     from neurodyn_nav.ros.scenario_node import ScenarioDriver
@@ -141,9 +149,34 @@ def test_declared_names_match_the_file_and_node_only(node):
         try:
             name = instance.get_name()
             declared = set(instance._parameters) - BUILT_IN
-            assert declared == set(spec[name]), (name, declared ^ set(spec[name]))
+            assert set(spec[name]) <= declared, (name, set(spec[name]) - declared)
+            assert declared - set(spec[name]) <= set(FIELD_NAMES), name
             assert declared - core[name] == NODE_ONLY[name] - {'use_sim_time'}, name
             for parameter in declared:
                 assert instance.describe_parameter(parameter).description, parameter
+                if parameter in spec[name] and parameter != 'scenario_file':
+                    value, given = instance.get_parameter(parameter).value, spec[name][parameter]
+                    if isinstance(given, float):
+                        value, given = pytest.approx(value, rel=1e-12), given
+                    assert value == given, (name, parameter, value, given)
         finally:
             instance.destroy_node()
+
+
+def test_the_file_holds_the_core_defaults():
+    """The packaged file's core values are the dataclasses' defaults (the paper's)."""
+    from neurodyn_nav.core.config import field_parameters, packaged_params
+    spec = read_params_file(PARAMS)
+    for ros_name, attribute, default, _ in field_parameters():
+        if ros_name in spec['neural_field_planner']:
+            assert spec['neural_field_planner'][ros_name] == default, ros_name
+    for section in ('tracking_controller', 'robot_simulator'):
+        for cls in (TrackingParams, CarParams):
+            reference = cls()
+            for f in fields(cls):
+                if f.name in spec[section]:
+                    assert spec[section][f.name] == pytest.approx(getattr(reference, f.name)), \
+                        (section, f.name)
+    params = packaged_params()
+    assert params.run_options.robot_radius == spec['neural_field_planner']['robot_radius']
+    assert params.run_options.goal_tolerance == spec['neural_field_planner']['goal_tolerance']

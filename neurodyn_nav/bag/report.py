@@ -17,11 +17,13 @@ import sys
 from typing import Sequence
 
 from neurodyn_nav.bag import common
+from neurodyn_nav.core.planner import REACHED
+from neurodyn_nav.core.world import OCCUPIED_THRESHOLD
 
 #: A planner status text that says the goal is reached ('reached', 'goal reached', not
 #: 'unreachable' nor 'not reached').
-_REACHED = re.compile(r'(?<!not )\breached\b', re.IGNORECASE)
-_OCCUPIED = 50  # occupancy value from which a cell counts as an obstacle
+_REACHED = re.compile(rf'(?<!not )\b{re.escape(REACHED)}\b', re.IGNORECASE)
+_OCCUPIED = OCCUPIED_THRESHOLD  # occupancy value from which a cell counts as an obstacle
 _MAX_OBSTACLE_LAYERS = 8  # distinct obstacle grids drawn (evenly sampled, first and last kept)
 
 

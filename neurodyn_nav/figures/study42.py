@@ -8,9 +8,10 @@ by 45 degrees while the poses' headings turn by 15 degrees a cell. Both controll
 the paper's parameters (``TrackingParams()``), closed loop with the car model, ``s`` from
 projection, a fixed step ``dt``.
 
-Two cars: the project's (``CarParams()``, steering limited to ``atan(l K_max)`` = 14.7 deg, the
-lattice's curvature) and an almost unconstrained one (:func:`unconstrained_car`), which is what
-the paper's Fig. 4 assumes (it states no steering limit).
+Two cars: the project's (``CarParams()``, steering limited to ``phi_max = atan(2.6 l K_lattice)``
+= 0.60 rad (34 deg), 2.6 times the lattice's curvature: robot.CURVATURE_MARGIN) and an almost
+unconstrained one (:func:`unconstrained_car`), which is what the paper's Fig. 4 assumes (it
+states no steering limit).
 """
 
 import dataclasses

@@ -9,10 +9,12 @@ z the steering angle phi) and ``tracking_error`` (geometry_msgs/Vector3Stamped: 
 error e1 [m], y the heading error [rad], z the action reference s [m]).
 
 The car is steered by its steering rate u2, a Twist carries a yaw rate: the node keeps the
-steering angle phi as its state (integrated from the applied u2, within +-phi_max) and publishes
-``linear.x = u1``, ``angular.z = u1 tan(phi) / l``; the robot (or the simulator) recovers
-``phi = atan(l angular.z / linear.x)``. A zero Twist goes out when the plan is empty or stale,
-when odometry is stale, when the end of the plan is reached, and when the node shuts down.
+steering angle phi as its state (:func:`neurodyn_nav.core.robot.steer`, within +-phi_max) and
+publishes ``linear.x = u1``, ``angular.z = u1 tan(phi) / l``
+(:func:`~neurodyn_nav.core.robot.twist_from_steering`); the robot (or the simulator) recovers
+``phi = atan(l angular.z / linear.x)`` (:func:`~neurodyn_nav.core.robot.steering_from_twist`).
+A zero Twist goes out when the plan is empty or stale, when odometry is stale, when the end of
+the plan is reached, and when the node shuts down.
 """
 
 import math
@@ -20,7 +22,8 @@ import time
 
 from geometry_msgs.msg import Twist, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
-from neurodyn_nav.core.robot import CarParams, CarState, yaw_rate
+from neurodyn_nav.core import robot
+from neurodyn_nav.core.robot import CarParams, CarState
 from neurodyn_nav.core.tracking import (
     BETA1_READINGS,
     GAIN_READINGS,
@@ -170,12 +173,10 @@ class ControllerNode(Node):
             self.stop()
             return
         self._stopped = False
-        limit = self._car.phi_max
-        self._phi = min(max(self._phi + command.u2 * self._dt, -limit), limit)
+        self._phi = robot.steer(self._phi, command.u2, self._dt, self._car)
         twist = Twist()
-        twist.linear.x = float(command.u1)
-        twist.angular.z = float(yaw_rate(CarState(x, y, yaw, self._phi), command.u1,
-                                         self._car))
+        v, w = robot.twist_from_steering(command.u1, self._phi, self._car)
+        twist.linear.x, twist.angular.z = v, w
         self._cmd_pub.publish(twist)
         stamp = self.get_clock().now().to_msg()
         steer = Vector3Stamped()

@@ -10,6 +10,7 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from neurodyn_nav.core import planner as states
 from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -22,13 +23,13 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 #: Planner states (PlanStatus.state) and the diagnostic level each is reported with.
 _LEVELS = {
-    'planning': DiagnosticStatus.OK,
-    'reached': DiagnosticStatus.OK,
-    'waiting for map': DiagnosticStatus.WARN,
-    'waiting for goal': DiagnosticStatus.WARN,
-    'waiting for odometry': DiagnosticStatus.WARN,
-    'waiting for activity': DiagnosticStatus.WARN,
-    'unreachable': DiagnosticStatus.ERROR,
+    states.PLANNING: DiagnosticStatus.OK,
+    states.REACHED: DiagnosticStatus.OK,
+    states.WAITING_FOR_MAP: DiagnosticStatus.WARN,
+    states.WAITING_FOR_GOAL: DiagnosticStatus.WARN,
+    states.WAITING_FOR_POSE: DiagnosticStatus.WARN,
+    states.WAITING_FOR_ACTIVITY: DiagnosticStatus.WARN,
+    states.UNREACHABLE: DiagnosticStatus.ERROR,
 }
 
 
@@ -228,6 +229,8 @@ def status_to_msg(status, *, name: str, stamp, values=()) -> DiagnosticArray:
                              message=status.state, hardware_id='')
     pairs = [('ms_per_update', f'{status.ms_per_update:.3f}'),
              ('iterations', str(status.iterations))]
+    if getattr(status, 'reason', ''):
+        pairs.append(('reason', status.reason))
     if status.command is not None:
         pairs.append(('command', '{:.3f} {:.3f} {:.4f}'.format(*status.command)))
     pairs += [(key, str(value)) for key, value in values]

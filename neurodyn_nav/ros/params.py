@@ -117,6 +117,44 @@ def declare_car(params: ParameterSet) -> dict:
     }
 
 
+#: Descriptions of the planner's model parameters (FieldParams fields by their ROS name); a
+#: field with none here is declared with a generic one (docs/planner.md describes them all).
+FIELD_DESCRIPTIONS = {
+    'headings': 'heading bins of the network (24: 15 deg)',
+    'A': 'passive decay rate A of eqn (6)',
+    'mu': 'lateral weight scale, w = mu / d',
+    'r0': 'connection radius r0 [cells]',
+    'E': 'external input E at the target (-E at obstacles)',
+    'dt': 'model time per network update (1 = one hop)',
+    'step_cells': 'arc length of one motion [cells]',
+    'heading_scale': 'length of one heading bin in state space [cells]',
+    'log_domain': 'store ln(activity) (false: the plain float64 form, which underflows about '
+                  '300 hops from the target)',
+    'settle_tol': 'largest change of ln(activity) that counts as settled',
+    'skip_tol': 'a change of ln(activity) below this does not wake neighbours',
+}
+
+
+def declare_field(params: ParameterSet) -> dict:
+    """
+    Declare every FieldParams field (read-only) and return ``{attribute: value}``.
+
+    Generated from the dataclass (:func:`neurodyn_nav.core.config.field_parameters`): its
+    defaults and ranges are the only ones, and a new field needs no edit here.
+    """
+    from neurodyn_nav.core.config import field_parameters
+
+    out = {}
+    for name, attribute, default, bounds in field_parameters():
+        description = FIELD_DESCRIPTIONS.get(name, f'planner model parameter FieldParams.'
+                                             f'{attribute} (docs/planner.md)')
+        low, high = bounds if bounds is not None else (-BIG, BIG)
+        if isinstance(default, float) and isinstance(low, int):
+            low, high = float(low), float(high)
+        out[attribute] = params.declare(name, default, description, low=low, high=high)
+    return out
+
+
 #: Executable of each node, and the node's name (its section in the parameter file).
 NODES = {'planner': 'neural_field_planner', 'controller': 'tracking_controller',
          'simulator': 'robot_simulator', 'scenario': 'scenario_driver'}
@@ -174,12 +212,12 @@ def scenario_overrides(scenario, base: dict) -> dict:
     """
     Return per-node overrides for a scenario: its headings, its radius and its start pose.
 
-    The planner gets the scenario's ``headings`` and ``robot_radius`` when that is larger than
-    the file's (the car needs the clearance); the simulator starts at the scenario's start.
+    The planner gets the scenario's ``headings``, and its ``robot_radius`` when it gives one
+    (it overrides the file's, as in the headless runner: docs/closed_loop.md, decision 2); the
+    simulator starts at the scenario's start. ``base`` is kept for the callers' signature.
     """
     planner = {'headings': int(scenario.headings)}
-    radius = float(base['neural_field_planner'].get('robot_radius', 0.0))
-    if scenario.robot_radius > radius:
+    if scenario.robot_radius is not None:
         planner['robot_radius'] = float(scenario.robot_radius)
     start = scenario.start
     return {'neural_field_planner': planner,

@@ -19,11 +19,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from neurodyn_nav.core import planner as core
+from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
-from neurodyn_nav.core.world import MapError
+from neurodyn_nav.core.world import MapError, occupied_cells
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
-from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+from neurodyn_nav.ros.params import BIG, declare_field, ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
 
@@ -39,38 +40,12 @@ class PlannerNode(Node):
         """Declare the parameters, build the core planner, subscribe and start the cycle."""
         super().__init__('neural_field_planner', **kwargs)
         params = ParameterSet(self)
-        ranges = FieldParams._RANGES
-        model = {
-            'n_theta': params.declare('headings', 24, 'heading bins of the network (24: 15 deg)',
-                                      low=ranges['n_theta'][0], high=ranges['n_theta'][1]),
-            'A': params.declare('A', 10.0, 'passive decay rate A of eqn (6)', low=ranges['A'][0],
-                                high=ranges['A'][1]),
-            'mu': params.declare('mu', 1.0, 'lateral weight scale, w = mu / d',
-                                 low=ranges['mu'][0], high=ranges['mu'][1]),
-            'r0': params.declare('r0', 2.0, 'connection radius r0 [cells]', low=ranges['r0'][0],
-                                 high=ranges['r0'][1]),
-            'E': params.declare('E', 100.0, 'external input E at the target (-E at obstacles)',
-                                low=ranges['E'][0], high=ranges['E'][1]),
-            'dt': params.declare('dt', 1.0, 'model time per network update (1 = one hop)',
-                                 low=ranges['dt'][0], high=ranges['dt'][1]),
-            'step_cells': params.declare('step_cells', 1.0, 'arc length of one motion [cells]',
-                                         low=ranges['step_cells'][0],
-                                         high=ranges['step_cells'][1]),
-            'heading_scale': params.declare(
-                'heading_scale', 1.0, 'length of one heading bin in state space [cells]',
-                low=ranges['heading_scale'][0], high=ranges['heading_scale'][1]),
-            'log_domain': params.declare(
-                'log_domain', True, 'store ln(activity) (false: the plain float64 form, which '
-                'underflows about 300 hops from the target)'),
-            'settle_tol': params.declare(
-                'settle_tol', 1e-6, 'largest change of ln(activity) that counts as settled',
-                low=ranges['settle_tol'][0], high=ranges['settle_tol'][1]),
-            'skip_tol': params.declare(
-                'skip_tol', 1e-12, 'a change of ln(activity) below this does not wake neighbours',
-                low=ranges['skip_tol'][0], high=ranges['skip_tol'][1]),
-        }
-        robot_radius = params.declare('robot_radius', 0.0,
-                                      'obstacle inflation (robot radius) [m]', low=0.0, high=BIG)
+        model = declare_field(params)
+        defaults = packaged_params().run_options  # the one source the runner uses too
+        robot_radius = params.declare(
+            'robot_radius', defaults.robot_radius, 'obstacle inflation (robot radius and the '
+            "clearance for the car's tracking error, docs/closed_loop.md) [m]", low=0.0,
+            high=BIG)
         unknown = params.declare('unknown_is_obstacle', True,
                                  'unknown map cells (-1) count as obstacles')
         self._frame = params.declare('frame_id', 'map', 'frame of map, goals, odometry, plans')
@@ -80,14 +55,16 @@ class PlannerNode(Node):
             'updates_per_cycle', 1, 'network updates per cycle', low=1, high=10000,
             read_only=False, on_change=lambda v: setattr(self, '_updates', v))
         horizon = params.declare(
-            'horizon', 12, 'rollout length published on plan [lattice steps]', low=1, high=10000,
+            'horizon', defaults.horizon, 'rollout length published on plan [lattice steps]',
+            low=1, high=10000,
             read_only=False, on_change=lambda v: setattr(self._planner, 'horizon', v))
         self._goal_heading = params.declare(
             'goal_heading', True, "the goal's orientation is the target heading (false: any "
             'heading; an all-zero quaternion always means any heading)', read_only=False,
             on_change=lambda v: setattr(self, '_goal_heading', v))
         goal_tolerance = params.declare(
-            'goal_tolerance', 0.75, 'the robot within this distance of the goal has reached it '
+            'goal_tolerance', defaults.goal_tolerance, 'the robot within this distance of the '
+            'goal has reached it '
             '[m] (0: only the target neuron counts)', low=0.0, high=BIG, read_only=False,
             on_change=lambda v: setattr(self._planner, 'goal_tolerance', v))
         goal_yaw_tolerance = params.declare(
@@ -173,12 +150,15 @@ class PlannerNode(Node):
                                    'ignored')
             return
         try:
-            self._planner.set_obstacles(data, geometry)
-        except (GoalError, MapError, ValueError) as error:
+            blocked = self._planner.set_obstacles(data, geometry)
+        except (MapError, ValueError) as error:
             self._reject('obstacles', str(error))
             return
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int((data >= 50).sum())} occupied cells')
+        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells')
+        if blocked:
+            self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
+                                    'clears or a new goal comes')
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
@@ -261,7 +241,9 @@ class PlannerNode(Node):
 
     def _log_state(self, status) -> None:
         log = self.get_logger()
-        if status.state == core.UNREACHABLE:
+        if status.state == core.UNREACHABLE and status.reason:
+            log.error(f'goal unreachable: {status.reason}; the robot stops (empty plan)')
+        elif status.state == core.UNREACHABLE:
             log.error('goal unreachable: the activity of the goal has stopped spreading without '
                       'reaching the robot; the robot stops (empty plan)')
         elif status.state == core.REACHED:

@@ -7,7 +7,8 @@ empty ``obstacles`` layer (both transient-local), puts the robot at the start (`
 repeated until ``odom`` shows it there), sends the goal (``goal_pose``, repeated while
 ``planner_status`` says the planner waits for one), and fires the scenario's events from the
 robot's odometry: boxes added to or removed from the dynamic layer (the whole layer is published
-again), a new goal. ``after_steps`` counts the cells the robot has entered since the start.
+again), a new goal. ``after_steps`` counts the cells the robot has entered since the start. The
+rules (events, step count, judge) are the headless runner's: :mod:`neurodyn_nav.core.loop`.
 
 It ends when the robot is within ``goal_tolerance`` of the goal (and ``goal_yaw_tolerance`` of its
 heading, if it has one) or the planner reports this goal reached, when the robot collides (it
@@ -25,19 +26,18 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
+from neurodyn_nav.core import loop
+from neurodyn_nav.core import planner as states
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.core.world import load_map, MapError, World
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
-import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Bool
 
-#: Planner states in which the planner has no goal yet (the goal is sent again).
-_NO_GOAL = ('waiting for map', 'waiting for goal')
 _JUMP = 2.0  # [m] an odometry step longer than this is a reset, not travel
 
 
@@ -75,16 +75,16 @@ class ScenarioDriver(Node):
             occupancy = load_map(self._scenario.map_path)
         except (ScenarioError, MapError) as error:
             raise ParameterError(str(error)) from None
-        self._world = World(occupancy)  # the referee's world: static map + the events' boxes
+        self._world = World(occupancy)  # the referee's world: static map + the events' layer
+        self._events = loop.ScenarioEvents(self._scenario, self._world.geometry)
         self._map_msg = convert.grid_to_msg(occupancy.data, occupancy.geometry,
                                             frame_id=self._frame, stamp=self._now())
-        self._pending = list(enumerate(self._scenario.events))
         self._fired = []
         self._goal = self._scenario.goal
         self._odom = None  # (x, y, yaw)
         self._odom_time = -math.inf  # monotonic receive time of the last odometry
         self._placed_time = None  # monotonic time of the last initialpose
-        self._cell = None
+        self._counter = None  # loop.CellCounter from the start of the run
         self._steps = 0
         self._length = 0.0
         self._planner_state = None
@@ -114,7 +114,7 @@ class ScenarioDriver(Node):
         return self.get_clock().now().to_msg()
 
     def _publish_layer(self) -> None:
-        data = np.where(self._world.added_mask, 100, 0).astype(np.int8)
+        data = self._events.layer_data()
         self._obstacles_pub.publish(convert.grid_to_msg(data, self._world.geometry,
                                                         frame_id=self._frame, stamp=self._now()))
 
@@ -140,7 +140,7 @@ class ScenarioDriver(Node):
             return
         status = msg.status[0]
         self._planner_state = status.message
-        if status.message != 'reached' or self._phase != 'running' or self._odom is None:
+        if status.message != states.REACHED or self._phase != 'running' or self._odom is None:
             return
         # the planner's own test (docs/planner.md, decision 17), for this driver's goal
         values = {item.key: item.value for item in status.values}
@@ -173,52 +173,37 @@ class ScenarioDriver(Node):
                 self.get_logger().warning(f'odometry jumped {hop:.2f} m: not counted as travel')
             else:
                 self._length += hop
-        cell = self._world.geometry.cell_of(x, y)
-        if cell != self._cell:
-            self._cell = cell
-            self._steps += 1
+        self._steps = self._counter.update(x, y)
         self._fire(x, y)
         self._judge(x, y, yaw)
 
     # ------------------------------------------------------------------------------- the run
     def _fire(self, x: float, y: float) -> None:
-        for index, event in list(self._pending):
-            if not event.when.fires(x, y, self._steps):
-                continue
-            self._pending.remove((index, event))
-            for box in event.add_obstacles:
-                self._world.add_box(box)
-            for box in event.remove_obstacles:
-                static = self._world.geometry.box_slices(box)
-                if static is not None and self._world.static_mask[static].any():
-                    self.get_logger().warning(
-                        f'event {index}: box {list(box)} covers static map cells; the obstacles '
-                        'topic can only clear boxes of the dynamic layer')
-                self._world.remove_box(box)
-            if event.add_obstacles or event.remove_obstacles:
-                self._publish_layer()
+        fired = self._events.fire(x, y, self._steps, static_mask=self._world.static_mask)
+        for index, event, note in fired:
+            if 'warning' in note:
+                self.get_logger().warning(f'event {index}: {note["warning"]}')
             if event.goal is not None:
                 self._goal = event.goal
                 self._send_goal()
-            note = {'event': index, 'at': [round(x, 3), round(y, 3)], 'steps': self._steps,
-                    'time_s': round(time.monotonic() - self._began, 3)}
-            self._fired.append(note)
+            self._fired.append({'event': index, 'at': note['at'], 'steps': self._steps,
+                                'time_s': round(time.monotonic() - self._began, 3)})
             self.get_logger().info(
                 f'event {index} fired at ({x:.2f}, {y:.2f}) after {self._steps} steps: '
                 f'{len(event.add_obstacles)} box(es) added, {len(event.remove_obstacles)} '
                 f'removed' + (', new goal' if event.goal is not None else ''))
+        if any(event.add_obstacles or event.remove_obstacles for _, event, _ in fired):
+            self._world.set_dynamic(self._events.layer)
+            self._publish_layer()
 
     def _judge(self, x: float, y: float, yaw: float) -> None:
         goal = self._goal
-        cell = self._world.geometry.cell_of(x, y)
-        if cell is None or self._world.raw_mask()[cell[1], cell[0]] or self._collision_reported:
+        verdict = loop.judge(self._world, x, y, yaw, (goal.x, goal.y, goal.yaw),
+                             tolerance=self._tolerance, yaw_tolerance=self._yaw_tolerance)
+        if verdict == loop.COLLIDED or self._collision_reported:
             self._finish(reached=False, collided=True, why='collision at '
                          f'({x:.2f}, {y:.2f})')
-            return
-        near = math.hypot(x - goal.x, y - goal.y) <= self._tolerance
-        aligned = goal.yaw is None or abs(math.remainder(yaw - goal.yaw, 2 * math.pi)) <= \
-            self._yaw_tolerance
-        if near and aligned:
+        elif verdict == loop.REACHED:
             self._finish(reached=True, collided=False, why='goal reached')
 
     def _tick(self) -> None:
@@ -229,12 +214,11 @@ class ScenarioDriver(Node):
             start = self._scenario.start
             odom = self._odom
             placed = self._placed_time is not None and self._odom_time > self._placed_time + 0.05
-            if placed and math.hypot(odom[0] - start.x, odom[1] - start.y) <= \
-                    self._start_tolerance and abs(math.remainder(odom[2] - start.yaw,
-                                                                 2 * math.pi)) <= 0.1:
+            if placed and states.within_goal(*odom, (start.x, start.y, start.yaw),
+                                             self._start_tolerance, 0.1):
                 self._phase = 'running'
                 self._began = now
-                self._cell = self._world.geometry.cell_of(odom[0], odom[1])
+                self._counter = loop.CellCounter(self._world.geometry, odom[0], odom[1])
                 self._send_goal()
                 self.get_logger().info('robot at the start: goal sent, run started')
             elif now - self._last_send >= self._resend:
@@ -245,10 +229,10 @@ class ScenarioDriver(Node):
             return
         if self._phase != 'running':
             return
-        if self._planner_state in _NO_GOAL and now - self._last_send >= self._resend:
+        if self._planner_state in states.NO_GOAL_STATES and now - self._last_send >= self._resend:
             self._send_goal()
-        limit = self._scenario.max_steps
-        if now - self._began > self._timeout or (limit is not None and self._steps > limit):
+        if loop.timed_out(self._steps, self._scenario.max_steps, now - self._began,
+                          self._timeout):
             self._finish(reached=False, collided=False, why='timed out', timed_out=True)
 
     def _finish(self, *, reached: bool, collided: bool, why: str, timed_out: bool = False):

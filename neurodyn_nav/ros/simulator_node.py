@@ -6,11 +6,13 @@ transient-local) and ``initialpose`` (geometry_msgs/PoseWithCovarianceStamped); 
 ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``) and ``collision`` (std_msgs/Bool: true
 from the moment the robot entered an obstacle cell until it is placed anew).
 
-Twist to the car's inputs: ``u1 = linear.x``; the commanded steering angle is
-``phi_c = atan(l angular.z / linear.x)`` (held while ``|linear.x|`` is below 1 mm/s, where it is
-undefined), and the steering moves towards it at up to ``phi_rate_max``:
-``u2 = clamp((phi_c - phi) / dt, +-phi_rate_max)``. Then :func:`neurodyn_nav.core.robot.step`
-integrates the car exactly over ``dt = 1 / rate``. A stale ``cmd_vel`` (older than
+Twist to the car's inputs (the core's conversion, :mod:`neurodyn_nav.core.robot`):
+``u1 = linear.x``; the commanded steering angle is ``phi_c = atan(l angular.z / linear.x)``
+(:func:`steering_from_twist`: held while ``|linear.x|`` is below 1 mm/s, where it is undefined),
+and the steering moves towards it at up to ``phi_rate_max``
+(:func:`steering_rate_towards`: ``u2 = clamp((phi_c - phi) / dt, +-phi_rate_max)``). Then
+:func:`step` integrates the car exactly over ``dt = 1 / rate``. A collision is the core's
+:meth:`World.in_obstacle` on the map and the obstacle layer. A stale ``cmd_vel`` (older than
 ``cmd_vel_timeout``) stops the robot; ``initialpose`` puts it there with phi = 0.
 """
 
@@ -19,8 +21,14 @@ import time
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
-from neurodyn_nav.core.robot import CarParams, CarState, step
-from neurodyn_nav.core.world import MapError
+from neurodyn_nav.core.robot import (
+    CarParams,
+    CarState,
+    steering_from_twist,
+    steering_rate_towards,
+    step,
+)
+from neurodyn_nav.core.world import MapError, OccupancyMap, World
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
@@ -28,20 +36,9 @@ from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
-_STILL = 1e-3  # [m/s] below this |linear.x| the steering angle of a Twist is undefined
-
 
 def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def _occupied(grid, x: float, y: float) -> bool:
-    """Return True when (x, y) lies in an occupied cell (>= 50) of ``grid`` = (data, geometry)."""
-    if grid is None:
-        return False
-    data, geometry = grid
-    cell = geometry.cell_of(x, y)
-    return cell is not None and bool(data[cell[1], cell[0]] >= 50)
 
 
 class SimulatorNode(Node):
@@ -78,8 +75,8 @@ class SimulatorNode(Node):
         self._state = CarState(*start, 0.0)
         self._phi_command = 0.0
         self._cmd = None  # (u1, yaw_rate, monotonic receive time)
-        self._map = None  # (data, geometry)
-        self._obstacles = None
+        self._world = None  # the core World of the map and the obstacle layer (collisions)
+        self._obstacles = None  # (data, geometry) of the last good layer
         self._obstacles_stamp = None
         self._collided = False
         self._inside = False  # the base point is in an obstacle cell (placed or driven there)
@@ -109,10 +106,14 @@ class SimulatorNode(Node):
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
             convert.check_frame(msg.header, self._frame, 'map')
-            self._map = convert.grid_from_msg(msg)
+            data, geometry = convert.grid_from_msg(msg)
+            world = World(OccupancyMap(geometry, data), unknown_is_obstacle=False)
+            if self._obstacles is not None:
+                world.set_layer(*self._obstacles)
         except (MapError, ValueError) as error:
             self.get_logger().error(f'ignoring map: {error}; keeping the last good map')
             return
+        self._world = world
         self._check_inside(placed=True)
 
     def _on_obstacles(self, msg: OccupancyGrid) -> None:
@@ -125,6 +126,12 @@ class SimulatorNode(Node):
         stamp = _stamp_ns(msg.header)
         if stamp and self._obstacles_stamp and stamp < self._obstacles_stamp:
             return  # older than the layer in use
+        if self._world is not None:
+            try:
+                self._world.set_layer(*grid)
+            except MapError as error:
+                self.get_logger().error(f'ignoring obstacles: {error}')
+                return
         self._obstacles = grid
         self._obstacles_stamp = stamp or self._obstacles_stamp
         self._check_inside(placed=True)
@@ -150,11 +157,7 @@ class SimulatorNode(Node):
 
     # ------------------------------------------------------------------------------- motion
     def _in_obstacle(self, x: float, y: float) -> bool:
-        if self._map is None:
-            return False
-        if self._map[1].cell_of(x, y) is None:
-            return True  # off the map
-        return _occupied(self._map, x, y) or _occupied(self._obstacles, x, y)
+        return self._world is not None and self._world.in_obstacle(x, y)
 
     def _check_inside(self, *, placed: bool) -> None:
         inside = self._in_obstacle(self._state.x, self._state.y)
@@ -178,16 +181,14 @@ class SimulatorNode(Node):
         u1 = 0.0
         if self._cmd is not None and now - self._cmd[2] <= self._cmd_timeout:
             u1, w, _ = self._cmd
-            if abs(u1) >= _STILL:
-                self._phi_command = math.atan(self._car.wheelbase * w / u1)
+            self._phi_command = steering_from_twist(u1, w, self._phi_command, self._car)
         elif self._cmd is not None:
             self.get_logger().warning('cmd_vel is stale: the robot stops',
                                       throttle_duration_sec=2.0)
             self._cmd = None
         if self._collided and self._stop_on_collision:
             u1 = 0.0
-        limit = self._car.phi_rate_max
-        u2 = min(max((self._phi_command - self._state.phi) / self._dt, -limit), limit)
+        u2 = steering_rate_towards(self._phi_command, self._state.phi, self._dt, self._car)
         self._state = step(self._state, u1, u2, self._dt, self._car)
         if u1 != 0.0:
             self._check_inside(placed=False)
