@@ -89,6 +89,9 @@ class Planner:
         self.present = None     # neuron (k, iy, ix)
         self._dynamic = None    # (data int8 [iy, ix], GridGeometry) as last given
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
+        #: [cells] at a cusp the present location advances once the robot is this close to it
+        #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
+        self.cusp_reach = 0.25
 
     # ----------------------------------------------------------------------------- inputs
     def set_map(self, occupancy_map):
@@ -167,6 +170,10 @@ class Planner:
 
     def set_pose(self, x, y, yaw):
         """Set the robot's present location to the neuron nearest to (x, y, yaw) [m, rad]."""
+        self.present = self._nearest(x, y, yaw)
+
+    def _nearest(self, x, y, yaw):
+        """Return the neuron nearest to a pose; raise ValueError on a bad or off-map pose."""
         for name, value in (('x', x), ('y', y), ('yaw', yaw)):
             if not math.isfinite(value):
                 raise ValueError(f'pose {name} must be finite, got {value!r}')
@@ -175,7 +182,19 @@ class Planner:
         neuron = self.field.neuron_of(x, y, yaw)
         if neuron is None:
             raise ValueError(f'pose ({x:.3f}, {y:.3f}) is off the map')
-        self.present = neuron
+        return neuron
+
+    def _direction(self, a, b):
+        """Return 'forward' or 'backward': the direction of the motion from neuron a to b."""
+        slot = next((slot for slot, n in self.field.neighbours(a) if n == b), None)
+        return None if slot is None else MOTION_NAMES[slot].split('-')[0]
+
+    def _is_cusp(self, present, nxt):
+        """Return True when the ascent reverses its direction at ``nxt``."""
+        after = self.field.next_location(nxt)
+        if after is None or self.field.at_target(nxt):
+            return False
+        return self._direction(present, nxt) != self._direction(nxt, after)
 
     def track_pose(self, x, y, yaw, *, reach=1.0, resync=1.5, resync_heading=math.pi / 4):
         """
@@ -190,14 +209,7 @@ class Planner:
         cycle instead would lose the lattice heading of a turn whose end point lies in the same
         row of cells, and the robot would never turn.
         """
-        for name, value in (('x', x), ('y', y), ('yaw', yaw)):
-            if not math.isfinite(value):
-                raise ValueError(f'pose {name} must be finite, got {value!r}')
-        if self.field is None:
-            raise MapError('no map yet: cannot place the robot')
-        nearest = self.field.neuron_of(x, y, yaw)
-        if nearest is None:
-            raise ValueError(f'pose ({x:.3f}, {y:.3f}) is off the map')
+        nearest = self._nearest(x, y, yaw)
         self._pose = (float(x), float(y), float(yaw))
         if self.present is None:
             self.present = nearest
@@ -213,7 +225,14 @@ class Planner:
             qx, qy, _ = self.field.pose_of(nxt)
             seg = (qx - px) ** 2 + (qy - py) ** 2
             along = (x - px) * (qx - px) + (y - py) * (qy - py)
-            if math.hypot(x - qx, y - qy) <= reach * res or along >= seg:
+            if self.cusp_reach is not None and self._is_cusp(self.present, nxt):
+                # decision 5 (docs/closed_loop.md): at a cusp the car must get there along
+                # the motion (where the controller ends its run), not merely within a cell
+                arrived = along >= seg - self.cusp_reach * res * math.sqrt(seg) and \
+                    math.hypot(x - qx, y - qy) <= resync * res
+            else:
+                arrived = math.hypot(x - qx, y - qy) <= reach * res or along >= seg
+            if arrived:
                 self.present = nxt
             else:
                 break

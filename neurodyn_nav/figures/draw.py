@@ -61,17 +61,28 @@ def draw_start_goal(ax, start, goal):
 
 
 def plot_run(result, out_path):
-    """Write the figure of a run result (from :func:`neurodyn_nav.core.runner.run`)."""
+    """
+    Write the figure of a run result (from :func:`neurodyn_nav.core.runner.run`).
+
+    The map panel is sized to the map's aspect (no empty bands); in closed loop the steering
+    rate and the speed against arc length sit in a column on its right.
+    """
     sim = result['_sim']
     has_commands = bool(result.get('commands'))
-    fig = plt.figure(figsize=(11, 8.5 if has_commands else 7))
+    g = sim.world.geometry
+    aspect = (g.nx * g.resolution) / (g.ny * g.resolution)  # width / height of the map
+    height = 7.0  # [in]
+    map_width = min(14.0, max(4.0, height * aspect)) + 1.2  # [in] with the colour bar
+    side = 5.0 if has_commands else 0.0  # [in]
+    fig = plt.figure(figsize=(map_width + side, height + 0.8), layout='constrained')
     if has_commands:
-        grid = fig.add_gridspec(2, 1, height_ratios=[3, 1])
-        ax = fig.add_subplot(grid[0])
-        ax_u = fig.add_subplot(grid[1])
+        grid = fig.add_gridspec(2, 2, width_ratios=[map_width, side])
+        ax = fig.add_subplot(grid[:, 0])
+        ax_u = fig.add_subplot(grid[0, 1])
+        ax_v = fig.add_subplot(grid[1, 1], sharex=ax_u)
     else:
         ax = fig.add_subplot(1, 1, 1)
-        ax_u = None
+        ax_u = ax_v = None
     draw_world(ax, sim)
     draw_path(ax, result['path'], color='white', label='command poses')
     if result.get('trajectory'):
@@ -84,15 +95,18 @@ def plot_run(result, out_path):
         'unreachable' if result['unreachable'] else 'not reached')
     ax.set_title(f"{result['scenario']}: {status}, collided={result['collided']}, "
                  f"path {result['path_length']:.1f} m, {result['steps']} steps, "
-                 f"{result['planner']['iterations']} updates")
-    ax.legend(loc='upper left', fontsize=8, framealpha=0.7)
+                 f"{result['planner']['iterations']} updates", fontsize=10)
+    ax.legend(loc='best', fontsize=8, framealpha=0.7)
     if ax_u is not None:
         commands = np.asarray(result['commands'])
         ax_u.plot(commands[:, 0], commands[:, 2], lw=1.0)
-        ax_u.set_xlabel('s [m]')
         ax_u.set_ylabel('u2 [rad/s]')
-        ax_u.set_title(f"steering rate u2 against arc length ({result['tracking']} controller)")
+        ax_u.set_title(f"steering rate u2 ({result['tracking']} controller)", fontsize=10)
         ax_u.grid(True, alpha=0.3)
-    fig.tight_layout()
+        ax_v.plot(commands[:, 0], commands[:, 1], lw=1.0, color='tab:green')
+        ax_v.set_xlabel('s [m] (arc length driven)')
+        ax_v.set_ylabel('u1 [m/s] (< 0: reverse)')
+        ax_v.set_title('speed', fontsize=10)
+        ax_v.grid(True, alpha=0.3)
     fig.savefig(out_path, dpi=110)
     plt.close(fig)
