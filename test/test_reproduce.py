@@ -140,3 +140,12 @@ def test_read_run_judges_the_last_goal(tmp_path):
     assert not run.collided
     assert run.path_length == pytest.approx(24.0)  # from x = 5 m (0.5 s) to x = 29 m
     assert run.trajectory()[0] == pytest.approx([5.0, 0.0])
+
+
+def test_driver_arguments():
+    from neurodyn_nav.ros.scenario_node import _parse_main
+    assert _parse_main(['run.yaml']) == ('run.yaml', [])
+    assert _parse_main(['run.yaml', '--wait-for', 'recorder']) == ('run.yaml', ['recorder'])
+    assert _parse_main(['--wait-for', 'a', 'b']) == (None, ['a', 'b'])
+    for bad in (['a.yaml', 'b.yaml'], ['-h'], ['run.yaml', '--wait-for'], ['--speed', '2']):
+        assert _parse_main(bad) is None, bad

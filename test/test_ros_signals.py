@@ -148,7 +148,7 @@ def test_tools_stop_on_a_signal(flood, tmp_path, name, expected, signum):
         args, topic = [SCENARIOS / 'study41_free.yaml'], '/map'
     elif name == 'replay':
         args, topic = [write_bag(tmp_path / 'bag', replay_messages(count=5)), '--hold', 'inf'], \
-            '/odom'
+            '/map'  # not /odom: the probe publishes odometry itself
     else:
         args, topic = ['clear', '--wait', '0.5', '--hold', 'inf'], '/obstacles'
     process = start(name, *args)

@@ -103,7 +103,7 @@ class Run:
             return None
         sent, gx, gy, _ = self.goals[-1]
         times = [t for t, x, y in self.reached_reports
-                 if t >= sent and math.hypot(x - gx, y - gy) <= _SAME_GOAL]
+                 if t >= sent and same_goal((x, y), (gx, gy))]
         times += [next((t for t, *pose in self.odom if t >= sent and self.at_goal(pose)),
                        math.inf)]
         first = min(times)
@@ -128,6 +128,29 @@ class Run:
             'path_length': round(self.path_length, 3),
             'inputs': dict(self.inputs),
         }
+
+
+def planner_goals(msg) -> list:
+    """
+    Return ``[((x, y), state), ...]`` of a planner status (diagnostic_msgs/DiagnosticArray).
+
+    One pair per status that names its goal (the planner's ``goal`` value, ``x y yaw``); works
+    on rosbags and rclpy messages alike.
+    """
+    goals = []
+    for status in msg.status:
+        values = {item.key: item.value for item in status.values}
+        try:
+            x, y = (float(v) for v in values.get('goal', '').split()[:2])
+        except ValueError:
+            continue
+        goals.append(((x, y), status.message))
+    return goals
+
+
+def same_goal(a, b) -> bool:
+    """Return True if goals ``a`` and ``b`` ((x, y, ...) [m]) are the same place."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= _SAME_GOAL
 
 
 def _custom_data(path: pathlib.Path) -> dict:
@@ -181,14 +204,8 @@ def read_run(path) -> Run:
                 if msg.data and run.collided_at is None:
                     run.collided_at = t
             else:
-                for status in msg.status:
-                    values = {item.key: item.value for item in status.values}
-                    try:
-                        gx, gy = (float(v) for v in values.get('goal', '').split()[:2])
-                    except ValueError:
-                        continue
-                    if status.message == REACHED:
-                        run.reached_reports.append((t, gx, gy))
+                run.reached_reports += [(t, *goal) for goal, state in planner_goals(msg)
+                                        if state == REACHED]
     finally:
         reader.close()
     text = _custom_data(path).get(common.PARAMETERS_KEY)

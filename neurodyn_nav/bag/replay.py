@@ -46,7 +46,8 @@ class Player(Node):
     def __init__(self, *, bag: pathlib.Path, rate: float = 1.0,
                  topics: Sequence[str] | None = None, remap: Mapping[str, str] | None = None,
                  loop: bool = False, start_offset: float = 0.0, delay: float = 0.0,
-                 wait_for: Sequence[str] = (), hold: float = 0.0, **kwargs) -> None:
+                 wait_for: Sequence[str] = (), subscribers: int = 1, hold: float = 0.0,
+                 **kwargs) -> None:
         """
         Open and check ``bag`` and create one publisher per selected topic.
 
@@ -57,6 +58,9 @@ class Player(Node):
             raise common.BagError(f'--rate must be > 0, not {rate}')
         if start_offset < 0.0 or delay < 0.0 or hold < 0.0:
             raise common.BagError('--start-offset, --delay and --hold must be >= 0')
+        if subscribers < 1:
+            raise common.BagError(f'--subscribers must be >= 1, not {subscribers}')
+        self._subscribers = subscribers
         self._reader = common.open_bag(bag)
         try:
             common.require_messages(self._reader)
@@ -119,16 +123,18 @@ class Player(Node):
         """
         Play the bag (repeatedly with ``loop``), then keep the publishers ``hold`` seconds.
 
-        Playing starts after ``delay`` and once every ``wait_for`` topic has a subscriber.
+        Playing starts after ``delay`` and once every ``wait_for`` topic has ``subscribers``
+        matched subscriptions.
 
         :raises ExternalShutdownException: on Ctrl-C or SIGTERM, or if ROS is shut down.
         """
         self._sleep_until(time.monotonic() + self._delay)
         for topic in self._wait_for:
             publisher = self._outputs[topic]
-            if not publisher.get_subscription_count():
-                print(f'replay: waiting for a subscriber on {publisher.topic_name}', flush=True)
-            while not publisher.get_subscription_count():
+            if publisher.get_subscription_count() < self._subscribers:
+                print(f'replay: waiting for {self._subscribers} subscriber(s) on '
+                      f'{publisher.topic_name}', flush=True)
+            while publisher.get_subscription_count() < self._subscribers:
                 self._sleep_until(time.monotonic() + _SLEEP_SLICE)
         began = time.monotonic()
         while True:
@@ -187,6 +193,9 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--wait-for', nargs='+', default=[], metavar='TOPIC',
                         help='before playing, wait until each of these topics (bag names) has a '
                              'subscriber, so that none of its first messages is lost')
+    parser.add_argument('--subscribers', type=int, default=1, metavar='N',
+                        help='with --wait-for: wait until each topic has N subscribers (e.g. a '
+                             'node and a recorder; default: %(default)s)')
     parser.add_argument('--hold', type=float, default=0.0, metavar='S',
                         help='keep the publishers S seconds after the end, so that late '
                              'subscribers still get the transient-local messages')
@@ -202,7 +211,8 @@ def main(args=None) -> int:
         remap = dict(parse_remap(text) for text in options.remap)
         return Player(bag=options.bag, rate=options.rate, topics=options.topics, remap=remap,
                       loop=options.loop, start_offset=options.start_offset,
-                      delay=options.delay, wait_for=options.wait_for, hold=options.hold)
+                      delay=options.delay, wait_for=options.wait_for,
+                      subscribers=options.subscribers, hold=options.hold)
 
     def run(node: Player) -> int:
         node.play()

@@ -18,7 +18,6 @@ an initial pose or a goal, bad options). Ctrl-C stops every process cleanly (exi
 import argparse
 import datetime
 import json
-import math
 import pathlib
 import sys
 import time
@@ -116,17 +115,11 @@ class Referee(Node):
             self.outcome = 'the robot is at the goal'
 
     def _on_status(self, msg: DiagnosticArray) -> None:
-        goal = self._run.goal
-        for status in msg.status:
-            values = {item.key: item.value for item in status.values}
-            try:
-                gx, gy = (float(v) for v in values.get('goal', '').split()[:2])
-            except ValueError:
-                continue
-            if math.hypot(gx - goal[0], gy - goal[1]) > 1e-3:
+        for goal, state in compare.planner_goals(msg):
+            if not compare.same_goal(goal, self._run.goal):
                 continue
             self._has_goal = True
-            if status.message == REACHED and self.outcome is None:
+            if state == REACHED and self.outcome is None:
                 self.outcome = 'the planner reports the goal reached'
 
     def _on_collision(self, msg: Bool) -> None:
@@ -142,7 +135,8 @@ def _reproduce(run: compare.Run, options, out: pathlib.Path) -> tuple:
     offset = max(0.0, run.first_input - 1e-3)  # [s] the recorded start-up is not replayed
     topics = [name for name in common.INPUT_TOPICS if run.inputs.get(name)]
     replay = [run.bag, '--topics', *topics, '--start-offset', f'{offset:.6f}',
-              '--wait-for', 'goal_pose', 'initialpose', '--hold', 'inf']
+              '--wait-for', 'goal_pose', 'initialpose', '--subscribers', '2',  # node, recorder
+              '--hold', 'inf']
     span = run.duration - run.first_input  # [s] of the recorded run, from its first input
     timeout = options.timeout or 2.0 * span + 30.0
     system = System(scenario=None, params_file=params_file, overrides={}, log_dir=out / 'logs',

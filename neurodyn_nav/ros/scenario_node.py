@@ -260,16 +260,73 @@ class ScenarioDriver(Node):
         return 0 if ok else 1
 
 
+_USAGE = 'usage: scenario [FILE.yaml] [--wait-for NODE ...] [--ros-args ...]'
+_ONE_SHOT = ('initialpose', 'goal_pose')  # the driver's volatile topics: a late match misses them
+_WAIT_FOR_TIMEOUT = 30.0  # [s] longest wait for the --wait-for nodes
+
+
+def _parse_main(positional):
+    """Return (scenario file or None, node names to wait for) from the non-ROS arguments."""
+    files, nodes = [], []
+    target = files
+    for arg in positional:
+        if arg in ('-h', '--help'):
+            return None
+        if arg == '--wait-for':
+            target = nodes
+        elif arg.startswith('-'):
+            return None
+        else:
+            target.append(arg)
+    if len(files) > 1 or (target is nodes and not nodes):
+        return None
+    return (files[0] if files else None), nodes
+
+
+def _wait_for_subscribers(node, names) -> None:
+    """
+    Wait, without spinning (so that the robot is not placed yet), until nodes ``names`` match.
+
+    Each of them must subscribe to the driver's one-shot topics (``initialpose``, ``goal_pose``)
+    and the driver's publishers must have matched every subscription the graph shows, so that a
+    recorder started before the driver has the initial pose and the goal in its bag.
+    """
+    topics = {node.resolve_topic_name(topic) for topic in _ONE_SHOT}
+    publishers = [publisher for publisher in node.publishers if publisher.topic_name in topics]
+
+    def matched() -> bool:
+        for publisher in publishers:
+            subscribers = node.get_subscriptions_info_by_topic(publisher.topic_name)
+            if not set(names) <= {info.node_name for info in subscribers} or \
+                    publisher.get_subscription_count() < len(subscribers):
+                return False
+        return True
+
+    deadline = time.monotonic() + _WAIT_FOR_TIMEOUT
+    while not matched() and not spin.stop_requested:
+        if time.monotonic() > deadline:
+            node.get_logger().warning(
+                f'{", ".join(names)} did not subscribe to {", ".join(sorted(topics))} within '
+                f'{_WAIT_FOR_TIMEOUT:g} s: placing the robot anyway')
+            return
+        time.sleep(0.05)
+    if not spin.stop_requested:
+        node.get_logger().info(f'{", ".join(names)} subscribed: placing the robot')
+
+
 def main(args=None) -> int:
     """Drive one scenario; print its JSON summary; exit 0 only on a collision-free arrival."""
     argv = sys.argv if args is None else args
-    positional = remove_ros_args(argv)[1:]
-    if len(positional) > 1 or (positional and positional[0] in ('-h', '--help')):
-        print('usage: scenario [FILE.yaml] [--ros-args ...]', file=sys.stderr)
+    parsed = _parse_main(remove_ros_args(argv)[1:])
+    if parsed is None:
+        print(_USAGE, file=sys.stderr)
         return 2
-    overrides = [Parameter('scenario_file', value=positional[0])] if positional else []
+    path, wait_for = parsed
+    overrides = [Parameter('scenario_file', value=path)] if path else []
 
     def run(node) -> int:
+        if wait_for:
+            _wait_for_subscribers(node, wait_for)
         if not spin.spin_until_stopped(node, until=lambda: node.result is not None):
             return 130  # stopped by Ctrl-C or SIGTERM before the scenario's end
         print(json.dumps(node.result), flush=True)

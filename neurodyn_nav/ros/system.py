@@ -139,7 +139,8 @@ class System:
         if self.replay is not None:
             self._spawn('replay', self.replay)
             return
-        driver = self._spawn('scenario', [self.scenario] + node_arguments(
+        wait = ['--wait-for', 'recorder'] if self.bag is not None else []  # one-shots in the bag
+        driver = self._spawn('scenario', [self.scenario, *wait] + node_arguments(
             NODES['scenario'], self.params_file, self.overrides), pipe=True)
         self._reader = threading.Thread(target=self._read_driver, args=(driver,), daemon=True)
         self._reader.start()
