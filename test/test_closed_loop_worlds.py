@@ -1,0 +1,71 @@
+"""
+Closed loop (neural) on generated worlds with doors of 3-4 cells and U-turns round wall ends.
+
+Issue 9, points 3 and 4 (docs/closed_loop.md): with the default parameters (the packaged
+parameter file) and scenario files that give no ``robot_radius``, the car reaches the goal, its
+reference point never enters an obstacle cell, the progress check never has to recover it, and
+it drives at most 1.15 x the lattice optimum. The worlds are the suite's
+(:mod:`neurodyn_nav.core.worlds`, seeded); a few seconds each.
+"""
+
+import math
+
+from neurodyn_nav.cli import suite
+from neurodyn_nav.core.config import packaged_params
+from neurodyn_nav.core.runner import run
+from neurodyn_nav.core.scenario import load_scenario
+import numpy as np
+import pytest
+
+SIZE = (40, 70)
+#: rooms with 5 doors of 3-4 cells, and serpentines with 2 and 3 U-turns round wall ends
+SEEDS = (6, 21, 19, 22)
+
+
+def _scenario_without_radius(world, folder):
+    """Write ``world`` as a scenario file with no robot_radius (the default clearance)."""
+    path = world.write(folder)
+    text = '\n'.join(line for line in path.read_text().splitlines()
+                     if not line.startswith('robot_radius:'))
+    path.write_text(text + '\n')
+    scenario = load_scenario(path)
+    assert scenario.robot_radius is None
+    return scenario
+
+
+def _entered_obstacle(world, trajectory):
+    """Return the first (x, y) of the trajectory inside an obstacle cell or off the map."""
+    mask = world.obstacle_mask()
+    geometry = world.occupancy.geometry
+    xy = np.asarray(trajectory, dtype=float)[:, 1:3]
+    ix = np.floor((xy[:, 0] - geometry.origin_x) / geometry.resolution).astype(int)
+    iy = np.floor((xy[:, 1] - geometry.origin_y) / geometry.resolution).astype(int)
+    off = (ix < 0) | (iy < 0) | (ix >= geometry.nx) | (iy >= geometry.ny)
+    inside = off.copy()
+    inside[~off] = mask[iy[~off], ix[~off]]
+    hits = np.flatnonzero(inside)
+    return None if hits.size == 0 else tuple(xy[hits[0]])
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_doors_and_u_turns_are_driven_through(seed, tmp_path):
+    params = packaged_params()
+    world, optima = suite.make_world(seed, size=SIZE, field_params=params.field)
+    assert not world.events
+    scenario = _scenario_without_radius(world, tmp_path)
+    options = params.run_options
+    options.tracking = 'neural'
+    options.max_time = 3.0 * optima['start'] + 60.0  # [s] at 1 m/s
+    result = run(scenario, field_params=params.field, options=options,
+                 tracking_params=params.tracking, car_params=params.car)
+    ratio = result['path_length'] / optima['start']
+    print(f'seed {seed} ({world.variant}): reached {result["reached"]}, driven '
+          f'{result["path_length"]:.1f} m, optimum {optima["start"]:.1f} m, ratio {ratio:.3f}, '
+          f'recoveries {result["recoveries"]}, max |du2/ds| '
+          f'{result["tracking_metrics"]["max_du2_ds"]:.0f}')
+    assert result['robot_radius'] == params.run_options.robot_radius == 1.0
+    assert result['reached'] and not result['collided'] and not result['unreachable']
+    assert _entered_obstacle(world, result['trajectory']) is None
+    assert result['recoveries'] == 0  # no livelock: the progress check never fired
+    assert ratio <= 1.15
+    assert math.isfinite(optima['start'])
