@@ -29,6 +29,9 @@ STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL, WAITING_FOR_POSE, WAITING_FOR_ACTIV
 NO_GOAL_STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL)
 #: The reason of an UNREACHABLE status while the obstacle layer covers the goal.
 GOAL_BLOCKED = 'the obstacles cover the goal'
+#: Largest field (cells x headings) a map may give: about 20 bytes a neuron while it plans, so
+#: about 1 GiB (docs/robustness.md); a larger map is refused with a MapError.
+MAX_NEURONS = 50_000_000
 
 
 def within_goal(x, y, yaw, goal, tolerance, yaw_tolerance):
@@ -103,6 +106,12 @@ class Planner:
         """
         if not isinstance(occupancy_map, OccupancyMap):
             raise MapError(f'expected an OccupancyMap, got {type(occupancy_map).__name__}')
+        g, headings = occupancy_map.geometry, int(self.field_params.n_theta)
+        if g.nx * g.ny * headings > MAX_NEURONS:
+            raise MapError(f'map of {g.nx} x {g.ny} cells x {headings} headings = '
+                           f'{g.nx * g.ny * headings:,} neurons is more than the planner takes '
+                           f'({MAX_NEURONS:,}, about 1 GiB): use a coarser resolution or a '
+                           'smaller map')
         world = World(occupancy_map, robot_radius=self.robot_radius,
                       unknown_is_obstacle=self.unknown_is_obstacle)
         same = self.field is not None and self.field.geometry == world.geometry
