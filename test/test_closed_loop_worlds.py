@@ -69,3 +69,32 @@ def test_doors_and_u_turns_are_driven_through(seed, tmp_path):
     assert result['recoveries'] == 0  # no livelock: the progress check never fired
     assert ratio <= 1.15
     assert math.isfinite(optima['start'])
+
+
+def test_the_back_up_recovery_ends_a_k_turn_livelock(monkeypatch, tmp_path):
+    """
+    Without the cusp rule (decision 5) the car hunts a K-turn near the goal of rooms seed 6.
+
+    The progress check (0.5 m in 10 s) fires, the car backs up 1 m and replans from where it
+    stands (decision 4), and it reaches the goal.
+    """
+    from neurodyn_nav.core import planner as core_planner
+    original = core_planner.Planner.__init__
+
+    def old_rule(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        self.cusp_reach = None  # the reach rule of before decision 5
+
+    monkeypatch.setattr(core_planner.Planner, '__init__', old_rule)
+    params = packaged_params()
+    world, optima = suite.make_world(6, size=SIZE, field_params=params.field)
+    options = params.run_options
+    options.tracking = 'neural'
+    options.max_time = 3.0 * optima['start'] + 60.0
+    result = run(_scenario_without_radius(world, tmp_path), field_params=params.field,
+                 options=options, tracking_params=params.tracking, car_params=params.car)
+    print(f'old cusp rule: reached {result["reached"]} after {result["time_s"]} s with '
+          f'{result["recoveries"]} recoveries')
+    assert result['reached'] and not result['collided']
+    assert result['recoveries'] >= 1
+    assert _entered_obstacle(world, result['trajectory']) is None

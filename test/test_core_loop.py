@@ -114,3 +114,17 @@ def test_run_options_reject_a_bad_progress_check():
     import pytest
     with pytest.raises(ValueError, match='movement_time_allowance'):
         RunOptions(movement_time_allowance=0.0).validate()
+
+
+def test_the_back_up_goes_where_the_inflated_world_is_free():
+    from neurodyn_nav.core.robot import CarState
+    data = np.zeros((10, 20), dtype=np.int8)
+    data[:, 3] = 100  # a wall 1.5 m behind a car at x = 5.5 facing +x (0.5 m once inflated)
+    world = World(OccupancyMap(GridGeometry(20, 10, 1.0, 0.0, 0.0), data), robot_radius=1.0)
+    backup = loop.BackUp(world, CarState(5.5, 5.5, 0.0, 0.3), distance=1.0)
+    assert backup.direction == 1.0  # behind is blocked once inflated: forward
+    u1, u2 = backup.command(CarState(5.5, 5.5, 0.0, 0.3), 0.01)
+    assert u1 == 0.5 and u2 < 0.0  # steering back to straight ahead
+    assert backup.command(CarState(6.6, 5.5, 0.0, 0.0), 0.01) is None  # done after 1 m
+    free = loop.BackUp(world, CarState(12.5, 5.5, 0.0, 0.0))
+    assert free.direction == -1.0  # backwards by default

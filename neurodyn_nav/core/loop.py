@@ -164,3 +164,37 @@ class ProgressChecker:
             self._baseline = (x, y, t)
             return True
         return t - self._baseline[2] <= self.params.movement_time_allowance
+
+
+class BackUp:
+    """
+    The recovery after a failed progress check: drive straight for ``distance`` [m], then replan.
+
+    Backwards when the inflated cells behind the car are free for the whole distance, else
+    forwards when those ahead are (Nav2's back-up behaviour, with its obstacle check); the
+    steering returns to straight ahead meanwhile. :meth:`command` returns ``(u1, u2)`` or None
+    once done.
+    """
+
+    def __init__(self, world, state, *, distance=1.0, speed=0.5, car=None):
+        """Plan the back-up of the car at ``state`` in ``world`` (the planner's, inflated)."""
+        self.distance = float(distance)  # [m]
+        self.speed = float(speed)  # [m/s]
+        self._start = (state.x, state.y)
+        self.direction = 0.0
+        for sign in (-1.0, 1.0):
+            if all(world.is_free(state.x + sign * d * math.cos(state.yaw),
+                                 state.y + sign * d * math.sin(state.yaw))
+                   for d in np.linspace(0.25, self.distance + 0.5, 8)):
+                self.direction = sign
+                break
+        self._car = car
+
+    def command(self, state, dt):
+        """Return ``(u1, u2)`` [m/s, rad/s] for the next ``dt`` [s], or None when done."""
+        moved = math.hypot(state.x - self._start[0], state.y - self._start[1])
+        if self.direction == 0.0 or moved >= self.distance:
+            return None
+        rate = self._car.phi_rate_max if self._car is not None else 2.0
+        u2 = max(-rate, min(rate, -state.phi / dt))
+        return self.direction * self.speed, u2

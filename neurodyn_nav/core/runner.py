@@ -243,7 +243,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
     planner reports the goal reached, when the target is unreachable, on a collision, or after
     ``max_time`` simulated seconds. While the planner plans, the progress check
     (:class:`neurodyn_nav.core.loop.ProgressChecker`) watches the car; when it fails, the
-    recovery replans from where the car stands (docs/closed_loop.md, decision 4).
+    recovery backs the car up by 1 m (:class:`neurodyn_nav.core.loop.BackUp`) and replans from
+    where it stands (docs/closed_loop.md, decision 4).
     """
     car = car_params or CarParams()
     params = tracking_params or TrackingParams()
@@ -257,6 +258,7 @@ def _run_tracking(sim, options, tracking_params, car_params):
     poses, trajectory, commands, errors = [], [[0.0, state.x, state.y, state.yaw]], [], []
     collided = reached = unreachable = False
     t, next_cycle, travelled, cycles, recoveries = 0.0, 0.0, 0.0, 0, 0
+    backup = None  # loop.BackUp while recovering
     limit = _max_updates(sim, options)
     max_time = options.max_time or (limit * options.cycle_period / options.cycle_updates)
     scenario_limit = sim.scenario.max_steps or options.max_steps
@@ -273,13 +275,13 @@ def _run_tracking(sim, options, tracking_params, car_params):
             if status.state == plan_states.UNREACHABLE:
                 unreachable = True
                 break
-            if status.state == plan_states.PLANNING:
+            if backup is not None:
+                pass  # recovering: the back-up drives until it is done
+            elif status.state == plan_states.PLANNING:
                 if not progress.check(state.x, state.y, t):
                     recoveries += 1
                     progress.reset()
-                    planner.recover(state.x, state.y, state.yaw)
-                    controller.reset()
-                    status = planner.cycle(0)
+                    backup = loop.BackUp(sim.world, state, car=car)
                 if status.state == plan_states.PLANNING:
                     if not poses or poses[-1] != status.command:
                         poses.append(status.command)
@@ -288,12 +290,19 @@ def _run_tracking(sim, options, tracking_params, car_params):
                 progress.reset()  # waiting is not a lack of progress
                 controller.set_path(np.zeros((0, 3)))
         command = controller.command(state, options.control_dt)
+        manual = backup.command(state, options.control_dt) if backup is not None else None
+        if backup is not None and manual is None:  # backed up: replan from where it stands
+            backup = None
+            planner.recover(state.x, state.y, state.yaw)
+            controller.reset()
+            next_cycle = t
         previous = state
-        state = step(state, command.u1, command.u2, options.control_dt, car)
+        u1, u2 = manual if manual is not None else (command.u1, command.u2)
+        state = step(state, u1, u2, options.control_dt, car)
         t += options.control_dt
         travelled += math.hypot(state.x - previous.x, state.y - previous.y)
         trajectory.append([round(t, 4), state.x, state.y, state.yaw])
-        commands.append([travelled, command.u1, command.u2_raw, command.u2])
+        commands.append([travelled, u1, command.u2_raw, u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
         sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
         if loop.judge(sim.world, state.x, state.y, state.yaw, None) == loop.COLLIDED:
