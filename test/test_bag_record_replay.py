@@ -6,7 +6,7 @@ and SIGTERM; it never overwrites a bag. It subscribes to the system's topics bef
 publisher (a one-shot initial pose is in the bag) and subscribes again to match a publisher that
 offers less (best effort, volatile). Replay keeps the recorded timing (scaled by ``--rate``)
 and QoS (a late transient-local subscriber still gets the map), honours ``--topics``,
-``--remap``, ``--start-offset`` and ``--loop``, reads bags as Jazzy's ``ros2 bag record`` writes
+``--remap``, ``--start-offset``, ``--until`` and ``--loop``, reads bags as Jazzy's ``ros2 bag record`` writes
 them (mcap and sqlite3, QoS as YAML list or string), and fails clearly on a bad bag.
 """
 
@@ -291,6 +291,22 @@ def test_replay_loops(node, tmp_path):
     assert code == 0
     first = xs.index(0.0)
     assert xs[first:first + 10] == [0.0, 1.0, 2.0, 3.0, 4.0] * 2
+
+
+def test_replay_until(node, tmp_path):
+    bag = write_bag(tmp_path / 'until', replay_messages(count=10))
+    xs = []
+    subscription = node.create_subscription(
+        Odometry, '/odom', lambda msg: xs.append(msg.pose.pose.position.x), 100)
+    process = start('replay', bag, '--until', '0.12', '--wait-for', 'odom')
+    try:
+        assert spin_until(node, lambda: process.poll() is not None, timeout=30.0)
+        spin_for(node, 0.5)
+    finally:
+        node.destroy_subscription(subscription)
+    print(process.stdout.read())
+    assert process.returncode == 0
+    assert xs == [0.0, 1.0, 2.0]  # recorded at 0, 0.05 and 0.10 s of the bag
 
 
 def _corrupt_storage(bag):

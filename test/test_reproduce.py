@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from ros_nav import SCENARIOS
 from ros_util import executable
-from test_bag_report import odom_msg, status_msg, write_bag
+from test_bag_report import grid_msg, odom_msg, status_msg, write_bag
 
 # Real processes in real time on a 2-core machine: a run that misses a deadline once is run again
 # once (pytest-rerunfailures); a second miss fails.
@@ -149,3 +149,21 @@ def test_driver_arguments():
     assert _parse_main(['--wait-for', 'a', 'b']) == (None, ['a', 'b'])
     for bad in (['a.yaml', 'b.yaml'], ['-h'], ['run.yaml', '--wait-for'], ['--speed', '2']):
         assert _parse_main(bad) is None, bad
+
+
+def test_inputs_after_the_start_go_by_distance(tmp_path):
+    """The driver's events are sent at the distance travelled; the start's inputs by time."""
+    from neurodyn_nav.cli.reproduce import _later_inputs
+    cells = np.zeros((10, 12))
+    messages = [('/odom', 'nav_msgs/msg/Odometry', 0.1 * i, odom_msg(0.1 * i, float(i), 0.0))
+                for i in range(30)]  # x = 10 t [m]
+    messages += [
+        ('/obstacles', 'nav_msgs/msg/OccupancyGrid', 0.2, grid_msg(0.2, cells)),
+        ('/goal_pose', 'geometry_msgs/msg/PoseStamped', 0.5, _goal(0.5, 25.0, 0.0)),
+        ('/obstacles', 'nav_msgs/msg/OccupancyGrid', 1.55, grid_msg(1.55, cells + 100)),
+    ]
+    run = compare.read_run(write_bag(tmp_path / 'event', messages))
+    later = _later_inputs(run)
+    assert [(topic, t) for _, t, topic, *_ in later] == [('/obstacles', pytest.approx(1.55))]
+    assert later[0][0] == pytest.approx(10.0)  # x = 5 m at the goal, 15 m at the last odometry
+    assert later[0][4][0].durability.name == 'TRANSIENT_LOCAL'  # replayed latched, as recorded

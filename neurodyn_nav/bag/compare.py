@@ -67,8 +67,12 @@ class Run:
     @property
     def path_length(self) -> float:
         """Return the distance [m] travelled from the first goal on."""
-        points = self.trajectory()
-        return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
+        return self.travelled(math.inf)
+
+    def travelled(self, t: float) -> float:
+        """Return the distance [m] the robot had travelled from the first goal until ``t`` [s]."""
+        points = [(x, y) for time, x, y, _ in self.odom if self.started <= time <= t]
+        return float(np.hypot(*np.diff(np.asarray(points).reshape(-1, 2), axis=0).T).sum())
 
     @property
     def final_pose(self):

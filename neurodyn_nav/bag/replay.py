@@ -1,7 +1,8 @@
 """
 ``replay``: publish a rosbag2 bag's messages with their recorded timing and QoS.
 
-``replay DIR [--rate R] [--topics T ...] [--remap OLD:=NEW ...] [--loop] [--start-offset S]``
+``replay DIR [--rate R] [--topics T ...] [--remap OLD:=NEW ...] [--loop] [--start-offset S]
+[--until S]``
 reads a bag written by ``record`` or by Jazzy's ``ros2 bag record`` (mcap or sqlite3, metadata
 up to version 9, QoS as a YAML list or string) with rosbags and publishes the raw messages,
 each topic with the QoS its recorded publishers offered (transient-local topics stay latched for
@@ -47,7 +48,7 @@ class Player(Node):
                  topics: Sequence[str] | None = None, remap: Mapping[str, str] | None = None,
                  loop: bool = False, start_offset: float = 0.0, delay: float = 0.0,
                  wait_for: Sequence[str] = (), subscribers: int = 1, hold: float = 0.0,
-                 **kwargs) -> None:
+                 until: float | None = None, **kwargs) -> None:
         """
         Open and check ``bag`` and create one publisher per selected topic.
 
@@ -76,6 +77,7 @@ class Player(Node):
         self._rate = rate
         self._loop = loop
         self._start = self._reader.start_time + int(start_offset * 1e9)
+        self._end = None if until is None else self._reader.start_time + int(until * 1e9)
         if self._start >= self._reader.end_time:
             self._reader.close()
             raise common.BagError(f'--start-offset {start_offset} s is past the end of the bag '
@@ -153,6 +155,8 @@ class Player(Node):
         began = time.monotonic()
         for connection, stamp, data in common.read_messages(
                 self._reader, self._connections, start=self._start):
+            if self._end is not None and stamp > self._end:
+                break
             self._sleep_until(began + (stamp - self._start) / 1e9 / self._rate)
             self._outputs[connection.topic].publish(bytes(data))
             self._counts[connection.topic] += 1
@@ -188,6 +192,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--loop', action='store_true', help='replay again and again')
     parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                         help='skip the first S seconds of the bag')
+    parser.add_argument('--until', type=float, default=None, metavar='S',
+                        help='play only the messages of the first S seconds of the bag')
     parser.add_argument('--delay', type=float, default=0.0, metavar='S',
                         help='wait S seconds after creating the publishers (discovery)')
     parser.add_argument('--wait-for', nargs='+', default=[], metavar='TOPIC',
@@ -212,7 +218,7 @@ def main(args=None) -> int:
         return Player(bag=options.bag, rate=options.rate, topics=options.topics, remap=remap,
                       loop=options.loop, start_offset=options.start_offset,
                       delay=options.delay, wait_for=options.wait_for,
-                      subscribers=options.subscribers, hold=options.hold)
+                      subscribers=options.subscribers, hold=options.hold, until=options.until)
 
     def run(node: Player) -> int:
         node.play()
