@@ -6,8 +6,9 @@ and SIGTERM; it never overwrites a bag. It subscribes to the system's topics bef
 publisher (a one-shot initial pose is in the bag) and subscribes again to match a publisher that
 offers less (best effort, volatile). Replay keeps the recorded timing (scaled by ``--rate``)
 and QoS (a late transient-local subscriber still gets the map), honours ``--topics``,
-``--remap``, ``--start-offset``, ``--until`` and ``--loop``, reads bags as Jazzy's ``ros2 bag record`` writes
-them (mcap and sqlite3, QoS as YAML list or string), and fails clearly on a bad bag.
+``--remap``, ``--start-offset``, ``--until`` and ``--loop``, reads bags as Jazzy's
+``ros2 bag record`` writes them (mcap and sqlite3, QoS as YAML list or string), and fails
+clearly on a bad bag.
 """
 
 import re
