@@ -19,8 +19,10 @@ neural_field_planner:
     settle_tol: 1.0e-6        # largest change of ln(activity) that counts as settled
     skip_tol: 1.0e-12         # smaller changes do not wake the neighbours
     # the world (read-only)
-    robot_radius: 1.0         # [m] obstacle inflation (the scenarios' house value; the car
-                              # overshoots a 45 deg corner of the lattice path by about 1 m)
+    robot_radius: 1.0         # [m] obstacle inflation: the clearance that covers the car's
+                              # tracking error (it overshoots a 45 deg corner of the lattice path
+                              # by about 1 m); the headless runner's default too, and a
+                              # scenario's robot_radius overrides it (docs/closed_loop.md)
     unknown_is_obstacle: true
     frame_id: map
     # the node
@@ -33,6 +35,8 @@ neural_field_planner:
     odom_timeout: 0.5         # [s] older odometry: empty plan
     publish_activity_every: 10  # [cycles] activity landscape for RViz (0: never)
     status_period: 1.0        # [s] planner_status at least this often, and on every change
+    required_movement_radius: 0.5  # [m] progress check (Nav2's): move this far ...
+    movement_time_allowance: 10.0  # [s] ... within this long, or back up 1 m and replan
 
 tracking_controller:
   ros__parameters:

@@ -117,14 +117,16 @@ def test_run_options_reject_a_bad_progress_check():
 
 
 def test_the_back_up_goes_where_the_inflated_world_is_free():
-    from neurodyn_nav.core.robot import CarState
     data = np.zeros((10, 20), dtype=np.int8)
     data[:, 3] = 100  # a wall 1.5 m behind a car at x = 5.5 facing +x (0.5 m once inflated)
     world = World(OccupancyMap(GridGeometry(20, 10, 1.0, 0.0, 0.0), data), robot_radius=1.0)
-    backup = loop.BackUp(world, CarState(5.5, 5.5, 0.0, 0.3), distance=1.0)
+    backup = loop.BackUp(world, (5.5, 5.5, 0.0), distance=1.0)
     assert backup.direction == 1.0  # behind is blocked once inflated: forward
-    u1, u2 = backup.command(CarState(5.5, 5.5, 0.0, 0.3), 0.01)
-    assert u1 == 0.5 and u2 < 0.0  # steering back to straight ahead
-    assert backup.command(CarState(6.6, 5.5, 0.0, 0.0), 0.01) is None  # done after 1 m
-    free = loop.BackUp(world, CarState(12.5, 5.5, 0.0, 0.0))
-    assert free.direction == -1.0  # backwards by default
+    path = backup.path()
+    assert path[0].tolist() == [5.5, 5.5, 0.0] and path[-1].tolist() == [6.5, 5.5, 0.0]
+    assert not backup.done(6.0, 5.5) and backup.done(6.5, 5.5)
+    free = loop.BackUp(world, (12.5, 5.5, 0.0))
+    assert free.direction == -1.0 and free.path()[-1][0] == 11.5  # backwards by default
+    small = World(OccupancyMap(GridGeometry(3, 3, 1.0, 0.0, 0.0), np.zeros((3, 3), np.int8)))
+    boxed = loop.BackUp(small, (1.5, 1.5, 0.0), distance=2.0)
+    assert boxed.direction == 0.0 and boxed.done(1.5, 1.5)  # no room: replan at once

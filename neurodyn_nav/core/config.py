@@ -52,7 +52,8 @@ _FIELD_RENAMES = {'n_theta': 'headings'}
 FIELD_NAMES = {_FIELD_RENAMES.get(f.name, f.name): f.name for f in fields(FieldParams)}
 
 #: Parameters of the planner's section that the headless runner takes into its RunOptions.
-RUNNER_FROM_PLANNER = ('robot_radius', 'goal_tolerance', 'horizon')
+RUNNER_FROM_PLANNER = ('robot_radius', 'goal_tolerance', 'horizon', 'required_movement_radius',
+                       'movement_time_allowance')
 
 #: The packaged parameter file: the product's defaults, for the nodes and the headless runner.
 PACKAGED = 'config/neurodyn_nav.yaml'

@@ -168,33 +168,35 @@ class ProgressChecker:
 
 class BackUp:
     """
-    The recovery after a failed progress check: drive straight for ``distance`` [m], then replan.
+    The recovery after a failed progress check: a straight run of ``distance`` [m], then replan.
 
-    Backwards when the inflated cells behind the car are free for the whole distance, else
-    forwards when those ahead are (Nav2's back-up behaviour, with its obstacle check); the
-    steering returns to straight ahead meanwhile. :meth:`command` returns ``(u1, u2)`` or None
-    once done.
+    Backwards when the inflated cells behind the car are free for the whole distance (and half
+    a metre more), else forwards when those ahead are (Nav2's back-up behaviour, with its
+    obstacle check); ``direction`` is 0 when neither is free. :meth:`path` is the run as a
+    plan for the tracking controller (the same in the headless runner and the planner node);
+    :meth:`done` says when the car has driven it.
     """
 
-    def __init__(self, world, state, *, distance=1.0, speed=0.5, car=None):
-        """Plan the back-up of the car at ``state`` in ``world`` (the planner's, inflated)."""
+    def __init__(self, world, state, *, distance=1.0):
+        """Choose the back-up of the car at ``state`` (x, y, yaw) in ``world`` (inflated)."""
+        x, y, yaw = state
         self.distance = float(distance)  # [m]
-        self.speed = float(speed)  # [m/s]
-        self._start = (state.x, state.y)
+        self.start = (float(x), float(y), float(yaw))
         self.direction = 0.0
         for sign in (-1.0, 1.0):
-            if all(world.is_free(state.x + sign * d * math.cos(state.yaw),
-                                 state.y + sign * d * math.sin(state.yaw))
+            if all(world.is_free(x + sign * d * math.cos(yaw), y + sign * d * math.sin(yaw))
                    for d in np.linspace(0.25, self.distance + 0.5, 8)):
                 self.direction = sign
                 break
-        self._car = car
 
-    def command(self, state, dt):
-        """Return ``(u1, u2)`` [m/s, rad/s] for the next ``dt`` [s], or None when done."""
-        moved = math.hypot(state.x - self._start[0], state.y - self._start[1])
-        if self.direction == 0.0 or moved >= self.distance:
-            return None
-        rate = self._car.phi_rate_max if self._car is not None else 2.0
-        u2 = max(-rate, min(rate, -state.phi / dt))
-        return self.direction * self.speed, u2
+    def path(self):
+        """Return the straight run as poses (N, 3) [x, y, yaw], the heading kept."""
+        x, y, yaw = self.start
+        d = self.direction * np.linspace(0.0, self.distance, 5)
+        return np.column_stack([x + d * math.cos(yaw), y + d * math.sin(yaw),
+                                np.full(d.shape, yaw)])
+
+    def done(self, x, y):
+        """Return True once the car at (x, y) [m] has driven the run (or there is none)."""
+        moved = math.hypot(x - self.start[0], y - self.start[1])
+        return self.direction == 0.0 or moved >= self.distance - 0.05

@@ -44,8 +44,8 @@ class RunOptions:
     goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal has reached
     robot_radius: float = None   # [m] inflation when the scenario gives none (None: closed loop
     #                              the parameter file's neural_field_planner.robot_radius, else 0)
-    required_movement_radius: float = 0.5  # [m] progress check (closed loop; Nav2's default)
-    movement_time_allowance: float = 10.0  # [s] (closed loop; Nav2's default)
+    required_movement_radius: float = loop.ProgressParams.required_movement_radius  # [m]
+    movement_time_allowance: float = loop.ProgressParams.movement_time_allowance  # [s]
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -243,8 +243,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
     planner reports the goal reached, when the target is unreachable, on a collision, or after
     ``max_time`` simulated seconds. While the planner plans, the progress check
     (:class:`neurodyn_nav.core.loop.ProgressChecker`) watches the car; when it fails, the
-    recovery backs the car up by 1 m (:class:`neurodyn_nav.core.loop.BackUp`) and replans from
-    where it stands (docs/closed_loop.md, decision 4).
+    recovery backs the car up by 1 m (:class:`neurodyn_nav.core.loop.BackUp`, a straight plan
+    the controller drives) and replans from where it stands (docs/closed_loop.md, decision 4).
     """
     car = car_params or CarParams()
     params = tracking_params or TrackingParams()
@@ -276,13 +276,15 @@ def _run_tracking(sim, options, tracking_params, car_params):
                 unreachable = True
                 break
             if backup is not None:
-                pass  # recovering: the back-up drives until it is done
+                pass  # recovering: the controller drives the back-up until it is done
             elif status.state == plan_states.PLANNING:
                 if not progress.check(state.x, state.y, t):
                     recoveries += 1
                     progress.reset()
-                    backup = loop.BackUp(sim.world, state, car=car)
-                if status.state == plan_states.PLANNING:
+                    backup = loop.BackUp(sim.world, (state.x, state.y, state.yaw))
+                    controller.reset()
+                    controller.set_path(backup.path())
+                else:
                     if not poses or poses[-1] != status.command:
                         poses.append(status.command)
                     controller.set_path(np.asarray(status.plan, dtype=float))
@@ -290,19 +292,17 @@ def _run_tracking(sim, options, tracking_params, car_params):
                 progress.reset()  # waiting is not a lack of progress
                 controller.set_path(np.zeros((0, 3)))
         command = controller.command(state, options.control_dt)
-        manual = backup.command(state, options.control_dt) if backup is not None else None
-        if backup is not None and manual is None:  # backed up: replan from where it stands
-            backup = None
+        if backup is not None and (command.done or backup.done(state.x, state.y)):
+            backup = None  # backed up: replan from where it stands
             planner.recover(state.x, state.y, state.yaw)
             controller.reset()
             next_cycle = t
         previous = state
-        u1, u2 = manual if manual is not None else (command.u1, command.u2)
-        state = step(state, u1, u2, options.control_dt, car)
+        state = step(state, command.u1, command.u2, options.control_dt, car)
         t += options.control_dt
         travelled += math.hypot(state.x - previous.x, state.y - previous.y)
         trajectory.append([round(t, 4), state.x, state.y, state.yaw])
-        commands.append([travelled, u1, command.u2_raw, u2])
+        commands.append([travelled, command.u1, command.u2_raw, command.u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
         sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
         if loop.judge(sim.world, state.x, state.y, state.yaw, None) == loop.COLLIDED:

@@ -165,7 +165,7 @@ _FASTER = {
     'robot_simulator': ('v_max', 'phi_rate_max'),
 }
 _SOONER = {
-    'neural_field_planner': ('odom_timeout',),
+    'neural_field_planner': ('odom_timeout', 'movement_time_allowance'),
     'tracking_controller': ('odom_timeout', 'plan_timeout'),
     'robot_simulator': ('cmd_vel_timeout',),
 }

@@ -18,6 +18,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as core
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
@@ -83,7 +84,15 @@ class PlannerNode(Node):
             'status_period', 1.0, 'planner_status at least this often, and on every change [s]',
             low=0.01, high=BIG, read_only=False,
             on_change=lambda v: setattr(self, '_status_period', v))
+        progress = loop.ProgressParams(
+            params.declare('required_movement_radius', defaults.required_movement_radius,
+                           'progress check: the robot must move this far ... [m]', low=1e-3,
+                           high=BIG),
+            params.declare('movement_time_allowance', defaults.movement_time_allowance,
+                           '... within this long, or it backs up 1 m and the plan restarts '
+                           'where it stands (docs/closed_loop.md) [s]', low=1e-3, high=BIG))
         try:
+            self._progress = loop.ProgressChecker(progress)
             field_params = FieldParams(**model).validate()
             self._planner = core.Planner(
                 field_params, robot_radius=robot_radius, unknown_is_obstacle=unknown,
@@ -92,6 +101,8 @@ class PlannerNode(Node):
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self._odom = None  # (x, y, yaw, monotonic receive time [s])
+        self._backup = None  # loop.BackUp while recovering
+        self._recoveries = 0
         self._pending_goal = None  # a goal received before the first map
         self._obstacles_stamp = None
         self._last_state = None
@@ -206,8 +217,13 @@ class PlannerNode(Node):
                                      iterations=status.iterations)
         stamp = self.get_clock().now().to_msg()
         moving = status.state == core.PLANNING
-        self._plan_pub.publish(convert.path_to_msg(status.plan if moving else (),
-                                                   frame_id=self._frame, stamp=stamp))
+        plan = self._recovery(status, fresh) if moving else None
+        if not moving:
+            self._backup = None
+            self._progress.reset()  # waiting is not a lack of progress
+        self._plan_pub.publish(convert.path_to_msg(
+            plan if plan is not None else (status.plan if moving else ()),
+            frame_id=self._frame, stamp=stamp))
         if moving:
             self._command_pub.publish(convert.pose_stamped(*status.command, frame_id=self._frame,
                                                            stamp=stamp))
@@ -217,6 +233,36 @@ class PlannerNode(Node):
             self._activity_pub.publish(convert.activity_to_msg(
                 self._planner.field.log_activity(), self._planner.field.geometry,
                 frame_id=self._frame, stamp=stamp))
+
+    def _recovery(self, status, fresh):
+        """
+        Run the core's progress check; return the back-up plan while recovering, else None.
+
+        The headless runner's rule (core/runner.py, docs/closed_loop.md decision 4): no 0.5 m
+        of progress in 10 s while planning, the robot backs up 1 m (a straight plan), then
+        the present location restarts where it stands.
+        """
+        if not fresh:
+            return None
+        x, y, yaw, _ = self._odom
+        if self._backup is not None:
+            if not self._backup.done(x, y):
+                return self._backup.path()
+            self._backup = None
+            self._planner.recover(x, y, yaw)
+            self._progress.reset()
+            return None
+        if self._progress.check(x, y, time.monotonic()):
+            return None
+        self._recoveries += 1
+        self._progress.reset()
+        self._backup = loop.BackUp(self._planner.world, (x, y, yaw))
+        self.get_logger().warning(
+            f'no progress ({self._progress.params.required_movement_radius:g} m in '
+            f'{self._progress.params.movement_time_allowance:g} s): backing up '
+            f'{"backwards" if self._backup.direction < 0 else "forwards"}, then replanning '
+            f'from where the robot stands (recovery {self._recoveries})')
+        return self._backup.path()
 
     def _publish_status(self, status, stamp) -> None:
         now = time.monotonic()
