@@ -53,8 +53,11 @@ def quaternion_to_yaw(q) -> float:
         raise ValueError(f'orientation has a non-finite component {values}')
     if not any(values):
         return None
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y),
-                      q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z)
+    # scaled by the largest component first: 1e154 or 1e-200 components neither overflow to
+    # inf - inf = nan nor underflow to atan2(0, 0) (found by test_robust_convert.py)
+    scale = max(abs(v) for v in values)
+    x, y, z, w = (v / scale for v in values)
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 def pose_from_msg(pose) -> tuple:
