@@ -58,6 +58,19 @@ def test_the_demo_bag_holds_every_input(demo_bag):
     assert run.parameters['robot_simulator']['v_max'] == pytest.approx(SPEED)
     x, y, yaw = run.initial_poses[0][1:]
     assert (x, y, yaw) == pytest.approx((5.0, 5.0, 0.0), abs=1e-6)
+    # the recorder's known types and QoS (subscribed before any publisher) are the nodes' own
+    reader = common.open_bag(demo_bag)
+    try:
+        recorded = {c.topic: c for c in reader.connections}
+    finally:
+        reader.close()
+    assert sorted(recorded) == sorted('/' + name for name in common.KNOWN_TOPICS)
+    for name, (msgtype, qos) in common.KNOWN_TOPICS.items():
+        connection = recorded['/' + name]
+        offers = connection.ext.offered_qos_profiles
+        assert connection.msgtype == msgtype, name
+        assert offers and all((offer.reliability, offer.durability)
+                              == (qos.reliability, qos.durability) for offer in offers), name
 
 
 def test_reproduce_the_demo_run(demo_bag, tmp_path):
