@@ -10,8 +10,16 @@ runner's ``load_params`` accepts the file (``NODE_ONLY`` in sync).
 from dataclasses import fields
 import math
 
-from neurodyn_nav.core.config import FIELD_NAMES, load_params, NODE_ONLY
+from neurodyn_nav.core.config import (
+    FIELD_NAMES,
+    field_parameters,
+    load_params,
+    NODE_ONLY,
+    packaged_params,
+    RUNNER_FROM_PLANNER,
+)
 from neurodyn_nav.core.robot import CarParams
+from neurodyn_nav.core.runner import RunOptions
 from neurodyn_nav.core.tracking import TrackingParams
 from neurodyn_nav.ros.params import read_params_file
 import pytest
@@ -165,7 +173,6 @@ def test_declared_names_match_the_file_and_node_only(node):
 
 def test_the_file_holds_the_core_defaults():
     """The packaged file's core values are the dataclasses' defaults (the paper's)."""
-    from neurodyn_nav.core.config import field_parameters, packaged_params
     spec = read_params_file(PARAMS)
     for ros_name, attribute, default, _ in field_parameters():
         if ros_name in spec['neural_field_planner']:
@@ -178,5 +185,9 @@ def test_the_file_holds_the_core_defaults():
                     assert spec[section][f.name] == pytest.approx(getattr(reference, f.name)), \
                         (section, f.name)
     params = packaged_params()
-    assert params.run_options.robot_radius == spec['neural_field_planner']['robot_radius']
-    assert params.run_options.goal_tolerance == spec['neural_field_planner']['goal_tolerance']
+    planner = spec['neural_field_planner']
+    assert params.run_options.robot_radius == planner['robot_radius']
+    for name in RUNNER_FROM_PLANNER:  # the runner's own defaults agree with the file
+        if name != 'robot_radius':  # None in RunOptions: "the file's"
+            assert getattr(RunOptions(), name) == planner[name], name
+            assert getattr(params.run_options, name) == planner[name], name
