@@ -25,6 +25,9 @@ def summary(result):
                  f"{m['max_lateral_error']:.3f} m, max |du2/ds| {m['max_du2_ds']:.3f}.")
     if result['events']:
         text += f" Events fired: {len(result['events'])}."
+    if result.get('recoveries'):
+        text += (f" Recoveries (no progress, backed up and replanned): "
+                 f"{result['recoveries']}.")
     return text
 
 
