@@ -26,7 +26,7 @@ def summary(result):
     if result['events']:
         text += f" Events fired: {len(result['events'])}."
     if result.get('recoveries'):
-        text += (f" Recoveries (no progress, backed up and replanned): "
+        text += (' Recoveries (no progress, backed up and replanned): '
                  f"{result['recoveries']}.")
     return text
 
