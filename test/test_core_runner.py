@@ -172,3 +172,21 @@ def test_decision_17_no_k_turn_hunting_at_the_nodes_planner_rate():
         # the stop is within the tolerance, or within half a cell of a lattice location that is
         assert distance <= bound + 1e-9, name
         assert heading_off <= math.pi / 4 + 1e-9, name
+
+
+def test_run_figure_uses_the_page(tmp_path, monkeypatch):
+    """The map panel of ``--plot`` fills the page's width (no empty band beside the map)."""
+    import matplotlib.pyplot as plt
+    from neurodyn_nav.figures import draw
+    saved = {}
+    monkeypatch.setattr(plt, 'close', lambda fig: saved.setdefault('fig', fig))
+    result = run(load_scenario(ROOT / 'config' / 'scenarios' / 'house_door_open.yaml'))
+    draw.plot_run(result, tmp_path / 'run.png')
+    fig = saved['fig']
+    ax = fig.axes[0]
+    ax.apply_aspect()
+    box = ax.get_position()  # figure fraction, after the equal aspect is applied
+    colourbar = fig.axes[1].get_position()
+    print(f'map panel {box.x0:.3f}..{box.x1:.3f} of the width, colour bar to {colourbar.x1:.3f}')
+    assert box.x0 < 0.12 and colourbar.x1 > 0.9
+    assert (tmp_path / 'run.png').stat().st_size > 20000
