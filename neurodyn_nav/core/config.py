@@ -157,7 +157,11 @@ def load_params(path=None):
             runner_values[name] = value
         elif name not in NODE_ONLY['neural_field_planner']:
             raise ValueError(f'{path}: neural_field_planner: unknown parameter {name!r}')
-    params.field = FieldParams.from_dict(values, source=f'{path}: neural_field_planner')
+    try:
+        params.field = FieldParams.from_dict(values, source=f'{path}: neural_field_planner')
+    except ValueError as error:  # the ranges' messages name no file: name it
+        text = str(error)
+        raise ValueError(text if text.startswith(str(path)) else f'{path}: {text}') from None
     tracking_names = {f.name for f in fields(TrackingParams)}
     car_names = {f.name for f in fields(CarParams)}
     controller = _section(spec, 'tracking_controller', path)
