@@ -103,3 +103,11 @@ def test_rviz_config_shows_topics_that_exist(graph):
     for cls, topic in tools:
         assert topic in subscribed, f'{cls} publishes {topic}, which no node subscribes'
     assert manager['Global Options']['Fixed Frame'] == 'map'
+
+
+def test_every_planner_state_has_a_diagnostic_level():
+    """The state names are the core's constants (core/planner.py), not typed again."""
+    from neurodyn_nav.core import planner
+    from neurodyn_nav.ros import convert
+    assert set(convert._LEVELS) == set(planner.STATES)
+    assert set(planner.NO_GOAL_STATES) <= set(planner.STATES)
