@@ -32,7 +32,7 @@ import yaml
 DEFAULT_WORLDS = 102         # seeds 0 .. 101: 34 worlds of each kind
 DEFAULT_SIZE = (40, 120)     # [cells a side]
 LIVELOCK_RATIO = 3.0         # driven length above this x the optimum counts as a livelock
-TIME_FACTOR = 5.0            # simulated time limit: TIME_FACTOR x optimum / v_d + TIME_SLACK
+TIME_FACTOR = 4.0            # simulated time limit: TIME_FACTOR x optimum / v_d + TIME_SLACK
 TIME_SLACK = 60.0            # [s]
 MAX_WORKERS = 2
 BEGIN, END = '<!-- suite:begin -->', '<!-- suite:end -->'
@@ -320,9 +320,11 @@ def table(rows, trackings=('neural', 'conventional')):
     misses = []
     for tracking in trackings:
         for r in rows:
-            for reason in ([r['error']] if 'error' in r else failures(r, tracking)):
+            reasons = [r['error']] if 'error' in r else failures(r, tracking)
+            if reasons:
+                size = 'x'.join(str(n) for n in r.get('size', ()))
                 misses.append(f"- {tracking}, seed {r['seed']} ({r.get('variant', '?')}, "
-                              f"{r.get('size', '?')}): {reason}")
+                              f"{size} cells): {'; '.join(reasons)}")
     if misses:
         lines += ['', 'Runs that missed a target:', ''] + misses
     else:
@@ -364,9 +366,10 @@ def section(rows, *, trackings, command, wall_s, size, plot_name=None):
         '**The worlds** (`neurodyn_nav/core/worlds.py`, deterministic per seed, numpy only): '
         'world `i` is seed `i`, its kind `KINDS[i % 3]`. *rooms*: 2-4 x 2-4 rooms, walls 1 or 2 '
         'cells, doors of 3 or 4 cells (a random spanning tree of doors plus extra ones). '
-        '*maze*: a serpentine (walls from alternating sides, start in the first corridor, goal '
-        'in the last: the route turns 180 degrees round the end of every wall; corridors 7-12 '
-        'cells, gaps 5-9) or a recursive-backtracker maze (corridors 7-11 cells). *clutter*: '
+        '*maze*: a serpentine (walls from alternating sides, start and goal 1 to 4 corridors '
+        'apart: the route turns 180 degrees round the end of every wall between them; '
+        'corridors 7-12 cells, gaps 5-9) or a recursive-backtracker maze (corridors 7-11 '
+        'cells). *clutter*: '
         'boxes of 1-7 cells, 6-16 % of the area. Start and goal have random headings; both are '
         "free after inflating the obstacles by the parameter file's `robot_radius` plus 1 m "
         "more, at least half the free region's geodesic extent apart, and reachable on the "
@@ -412,6 +415,27 @@ def worst_seed(rows, tracking='neural'):
     return max(candidates, key=badness)['seed']
 
 
+def _zoom_on_end(ax, traj, reverse, world, *, seconds=60.0, half=4.0):
+    """Inset: the last ``seconds`` [s] of a run that did not reach, ``half`` [m] around it."""
+    inset = ax.inset_axes([0.62, 0.02, 0.36, 0.36])
+    tail = traj[:, 0] >= traj[-1, 0] - seconds
+    x, y = traj[-1, 1], traj[-1, 2]
+    mask = world.obstacle_mask(with_events=True)
+    extent = (0, mask.shape[1] * world.occupancy.geometry.resolution,
+              0, mask.shape[0] * world.occupancy.geometry.resolution)
+    inset.imshow(np.ma.masked_where(~mask, np.ones(mask.shape)), origin='lower',
+                 extent=extent, cmap='gray_r', vmin=0, vmax=1.2, interpolation='nearest')
+    inset.plot(np.where(reverse & tail, np.nan, traj[:, 1]), traj[:, 2], '-', color='tab:blue',
+               lw=0.8)
+    inset.plot(np.where(reverse & tail, traj[:, 1], np.nan), traj[:, 2], '-', color='tab:red',
+               lw=0.8)
+    inset.plot(world.goal.x, world.goal.y, '*', color='gold', ms=12, mec='k')
+    inset.set_xlim(x - half, x + half)
+    inset.set_ylim(y - half, y + half)
+    inset.set_title(f'neural, last {seconds:.0f} s', fontsize=7)
+    inset.tick_params(labelsize=6)
+
+
 def plot_world(seed, out_path, *, size=DEFAULT_SIZE, trackings=('neural', 'conventional'),
                params_path=None):
     """Run one seed again with each controller and draw the world, both runs and u2(s)."""
@@ -449,6 +473,8 @@ def plot_world(seed, out_path, *, size=DEFAULT_SIZE, trackings=('neural', 'conve
                     label=f'{tracking} first collision')
         for note in result['events']:
             ax.plot(note['at'][0], note['at'][1], 'x', color='red', ms=10, mew=2)
+        if tracking == 'neural' and not figures['reached']:
+            _zoom_on_end(ax, traj, reverse, world)
         ax_u.plot(cmds[:, 0], cmds[:, 2], lw=0.8, color=forward, label=tracking)
         status = 'reached' if figures['reached'] else 'NOT reached'
         titles.append(f"{tracking}: {status}, collision {figures['collided']}, "

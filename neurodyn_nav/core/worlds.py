@@ -10,9 +10,9 @@ The kinds:
 
 - ``rooms``: 2 to 4 x 2 to 4 rooms, walls 1 or 2 cells thick, doors 3 or 4 cells wide (a random
   spanning tree of doors plus some extra ones, so there may be more than one way round).
-- ``maze``: either a serpentine (parallel walls from alternating sides: the route turns 180
-  degrees round the end of each wall, with start and goal in the first and the last corridor) or
-  a coarse recursive-backtracker maze of corridors 7 to 11 cells wide.
+- ``maze``: either a serpentine (parallel walls from alternating sides, start and goal 1 to 4
+  corridors apart: the route turns 180 degrees round the end of each wall between them) or a
+  coarse recursive-backtracker maze of corridors 7 to 11 cells wide.
 - ``clutter``: random boxes of 1 to 7 cells a side, 6 to 16 % of the area.
 
 Start and goal are free with clearance: free after inflation by ``robot_radius + clearance``
@@ -194,13 +194,19 @@ def _serpentine(rng, nx, ny):
             grid[wall:wall + t, 1 + gap:nx - 1] = True
         side = 1 - side
         y = wall + t
+    # start and goal 1 to 4 corridors apart: that many U-turns (a few, so the runs stay short)
+    turns = int(rng.integers(1, min(4, len(corridors) - 1) + 1))
+    a = int(rng.integers(0, len(corridors) - turns))
+    b = a + turns
+    if rng.random() < 0.5:
+        a, b = b, a
     first = np.zeros_like(grid)
     last = np.zeros_like(grid)
-    first[corridors[0][0]:corridors[0][1], :] = True
-    last[corridors[-1][0]:corridors[-1][1], :] = True
+    first[corridors[a][0]:corridors[a][1], :] = True
+    last[corridors[b][0]:corridors[b][1], :] = True
     if transpose:
         grid, first, last = grid.T.copy(), first.T.copy(), last.T.copy()
-    text = f'serpentine, {len(corridors) - 1} U-turns, walls {t}'
+    text = f'serpentine of {len(corridors)} corridors, {turns} U-turns on the route, walls {t}'
     return grid, text, (first, last)
 
 
