@@ -220,7 +220,7 @@ class ControllerNode(Node):
 
 def main(args=None) -> int:
     """Run the controller node until Ctrl-C or SIGTERM; a zero Twist is its last command."""
-    return spin_node(ControllerNode, 'controller', args=args)
+    return spin_node(ControllerNode, 'controller', args=args, usage=__doc__)
 
 
 if __name__ == '__main__':

@@ -300,7 +300,7 @@ class PlannerNode(Node):
 
 def main(args=None) -> int:
     """Run the planner node until Ctrl-C or SIGTERM."""
-    return spin_node(PlannerNode, 'planner', args=args)
+    return spin_node(PlannerNode, 'planner', args=args, usage=__doc__)
 
 
 if __name__ == '__main__':

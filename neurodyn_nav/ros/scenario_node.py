@@ -317,6 +317,9 @@ def _wait_for_subscribers(node, names) -> None:
 def main(args=None) -> int:
     """Drive one scenario; print its JSON summary; exit 0 only on a collision-free arrival."""
     argv = sys.argv if args is None else args
+    if spin.help_requested(argv):
+        print(_USAGE + '\n\n' + __doc__.strip(), flush=True)
+        return 0
     parsed = _parse_main(remove_ros_args(argv)[1:])
     if parsed is None:
         print(_USAGE, file=sys.stderr)

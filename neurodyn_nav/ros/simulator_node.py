@@ -203,7 +203,7 @@ class SimulatorNode(Node):
 
 def main(args=None) -> int:
     """Run the simulator node until Ctrl-C or SIGTERM."""
-    return spin_node(SimulatorNode, 'simulator', args=args)
+    return spin_node(SimulatorNode, 'simulator', args=args, usage=__doc__)
 
 
 if __name__ == '__main__':

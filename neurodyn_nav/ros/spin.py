@@ -107,11 +107,33 @@ def run_main(name: str, make_node, run=None, *, args=None, errors=(ParameterErro
         rclpy.try_shutdown()
 
 
-def spin_node(make_node, name, *, args=None) -> int:
+def help_requested(argv) -> bool:
+    """Return True when ``-h`` or ``--help`` comes before any ``--ros-args`` in ``argv``."""
+    own = []
+    for arg in list(argv)[1:]:
+        if arg == '--ros-args':
+            break
+        own.append(arg)
+    return '-h' in own or '--help' in own
+
+
+def node_usage(name: str, doc: str) -> str:
+    """Return the ``--help`` text of node executable ``name`` from its module ``doc``."""
+    return (f'usage: ros2 run neurodyn_nav {name} [--ros-args -p NAME:=VALUE ... '
+            '--params-file FILE]\n\n' + (doc or '').strip() + '\n\nThe parameters, with '
+            f'their ranges: ros2 param describe /NODE NAME, or config/neurodyn_nav.yaml.\n')
+
+
+def spin_node(make_node, name, *, args=None, usage: str = None) -> int:
     """
     Create a node with ``make_node()`` and spin it until Ctrl-C or SIGTERM; return the exit code.
 
-    A parameter out of range stops the node at start with the reason and exit code 2. A node
-    that has a ``shutdown()`` method (the controller: a last zero Twist) gets it called first.
+    ``-h`` / ``--help`` prints ``usage`` (the module docstring of the node) and returns 0 without
+    initialising rclpy: the node never joins the graph. A parameter out of range stops the node
+    at start with the reason and exit code 2. A node that has a ``shutdown()`` method (the
+    controller: a last zero Twist) gets it called first.
     """
+    if help_requested(sys.argv if args is None else args):
+        print(node_usage(name, usage), end='', flush=True)
+        return 0
     return run_main(name, make_node, args=args)
