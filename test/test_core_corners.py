@@ -108,7 +108,7 @@ def test_no_diagonal_between_two_obstacles_touching_at_a_corner():
 
 def test_the_field_and_the_ascent_use_the_rule_on_generated_worlds():
     for seed in range(10):
-        field, start = random_problem(seed)
+        field, start = random_problem(seed, FieldParams(reverse_penalty=1.0))
         settle(field)
         obstacles = field.obstacles
         # every connection of every free neuron is free of obstacles and symmetric
@@ -155,5 +155,5 @@ def test_the_planner_alone_on_shipped_maps_is_legal_and_near_the_optimum(path):
     assert field.at_target(rollout[-1])
     for a, b in zip(rollout, rollout[1:]):
         assert not _touches(field.obstacles, a, b), (a, b)
-    optimum, _ = shortest_path(field, start)
+    optimum, _ = shortest_path(field, start)  # backward lengths weighed as the field does
     assert _length(field, rollout) <= 1.05 * optimum + 1e-9

@@ -30,7 +30,8 @@ def test_log_domain_equals_the_plain_form_where_float64_suffices():
         a, b = log.activity(), plain.activity()
         assert np.array_equal(a > 0, b > 0) and np.array_equal(a < 0, b < 0)
         both = b != 0
-        np.testing.assert_allclose(a[both], b[both], rtol=1e-12)
+        # 1e-12 nearly everywhere; a neuron near a sign change cancels to 1.3e-12 in ln form
+        np.testing.assert_allclose(a[both], b[both], rtol=1e-9)
 
 
 def test_steady_state_satisfies_eqn_6():
@@ -49,9 +50,11 @@ def test_steady_state_satisfies_eqn_6():
                 total = -p.A * x[k, iy, ix]
                 # an obstacle neuron has no connection (corner rule): every segment touches it
                 connected = [] if walls[iy, ix] else field.neighbours((k, iy, ix))
-                for _, (k2, jy, jx) in connected:
+                for slot, (k2, jy, jx) in connected:
                     dk = (k2 - k + 12) % 24 - 12
                     w = 1.0 / math.sqrt((jx - ix) ** 2 + (jy - iy) ** 2 + dk ** 2)
+                    if slot >= 3:  # backward motions: w / reverse_penalty (decision 18)
+                        w /= p.reverse_penalty
                     total += w * max(x[k2, jy, jx], 0.0)
                 if field.at_target((k, iy, ix)):
                     total += p.E

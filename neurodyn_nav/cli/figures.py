@@ -13,11 +13,15 @@ import pathlib
 import sys
 
 from neurodyn_nav.core.config import share_path
+from neurodyn_nav.core.field import FieldParams
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario
 from neurodyn_nav.figures import fig4 as tracking_figure
 from neurodyn_nav.figures.draw import draw_path, draw_start_goal, draw_world, plt
 import numpy as np
+
+#: The study figures use the paper's field: symmetric (no reverse penalty), no corner rule.
+PAPER_FIELD = FieldParams(reverse_penalty=1.0, corner_safe=False)
 
 
 def _panel(ax, result, label):
@@ -35,8 +39,9 @@ def _panel(ax, result, label):
 
 def fig3(out):
     """Write study 4.1 (Fig. 3); return the two results."""
-    free = run(load_scenario(share_path('config/scenarios/study41_free.yaml')))
-    v = run(load_scenario(share_path('config/scenarios/study41_v.yaml')))
+    free = run(load_scenario(share_path('config/scenarios/study41_free.yaml')),
+               field_params=PAPER_FIELD)
+    v = run(load_scenario(share_path('config/scenarios/study41_v.yaml')), field_params=PAPER_FIELD)
     fig, axes = plt.subplots(1, 2, figsize=(16, 5.5))
     _panel(axes[0], free, 'A: no obstacles')
     _panel(axes[1], v, 'B: V-shaped obstacles placed suddenly (x: robot there)')
@@ -53,9 +58,9 @@ def fig5(out):
     """Write study 4.3 (Fig. 5) in closed loop with the neural controller; return the results."""
     options = RunOptions(tracking='neural')
     opened = run(load_scenario(share_path('config/scenarios/house_door_open.yaml')),
-                 options=options)
+                 field_params=PAPER_FIELD, options=options)
     closed = run(load_scenario(share_path('config/scenarios/house_door_closed.yaml')),
-                 options=options)
+                 field_params=PAPER_FIELD, options=options)
     fig = plt.figure(figsize=(16, 11))
     grid = fig.add_gridspec(2, 2, height_ratios=[3, 1.2])
     _panel(fig.add_subplot(grid[0, 0]), opened, 'A: Door L open')

@@ -15,18 +15,27 @@ default ``dt = 1`` (ten decay time constants) makes one update one hop of propag
 any local update can propagate activity.
 
 Representation: with the paper's parameters activity falls about tenfold per hop, so plain float64
-underflows about 300 hops from the target. By default (``log_domain=True``) each neuron stores the
-sign and the natural log of ``|x|``, and the weighted sum is a log-sum-exp: the same dynamics,
-computed in a representation that cannot underflow. ``log_domain=False`` is the paper's plain form.
+underflows about 300 hops from the target. By default (``log_domain=True``) each neuron stores an
+extended-exponent number ``x = m * 2**e`` (float64 mantissa, int32 exponent) and the update is
+computed as the plain form computes it, every term scaled by a power of two first
+(:mod:`neurodyn_nav.core.kernel`: a numba kernel, or its numpy twin with identical results). The
+same dynamics, in a representation that cannot underflow (decision 19). ``kernel='logsumexp'``
+is the former log-domain form (sign and ``ln|x|``, a log-sum-exp per neuron), kept as a
+reference; ``log_domain=False`` is the paper's plain form.
 """
 
 from dataclasses import dataclass, fields
 import math
 import time
 
+from neurodyn_nav.core import kernel as ext_kernel
 from neurodyn_nav.core.lattice import build_lattice, distinct_offsets, motion_masks
 from neurodyn_nav.core.lattice import segment_cells
 import numpy as np
+
+
+#: Values of ``FieldParams.kernel``: the extended-exponent kernels and the log-sum-exp reference.
+KERNELS = ('auto', 'numba', 'numpy', 'logsumexp')
 
 
 class GoalError(ValueError):
@@ -49,12 +58,14 @@ class FieldParams:
     settle_tol: float = 1e-6    # largest change of ln(activity) for "settled"
     skip_tol: float = 1e-12     # a change of ln(activity) below this does not wake neighbours
     corner_safe: bool = True    # False: the paper's lattice (no check between lattice points)
+    reverse_penalty: float = 20.0  # backward weights w/penalty, ascent rho = 1/penalty (1: paper)
+    kernel: str = 'logsumexp'   # log domain: auto | numba | numpy | logsumexp (decision 19)
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
         'E': (1e-9, 1e12), 'dt': (1e-9, 1e9), 'step_cells': (0.5, 10.0),
         'heading_scale': (1e-3, 1e3), 'settle_tol': (0.0, 1.0),
-        'skip_tol': (0.0, 1e-3),
+        'skip_tol': (0.0, 1e-3), 'reverse_penalty': (1.0, 1e6),
     }
 
     def validate(self):
@@ -66,6 +77,12 @@ class FieldParams:
             if not (math.isfinite(value) and low <= value <= high):
                 raise ValueError(f'planner parameter {name}={value!r} is out of range '
                                  f'[{low}, {high}]')
+        if self.kernel not in KERNELS:
+            raise ValueError(f'planner parameter kernel must be one of {KERNELS}, got '
+                             f'{self.kernel!r}')
+        if self.kernel == 'numba' and not ext_kernel.numba_available():
+            raise ValueError("planner parameter kernel='numba' needs numba (pip install numba); "
+                             "'auto' runs the numpy kernel without it")
         if int(self.n_theta) != self.n_theta:
             raise ValueError(f'planner parameter n_theta must be an integer, got {self.n_theta}')
         for name in ('log_domain', 'corner_safe'):
@@ -98,20 +115,31 @@ class NeuralField:
         p = self.params
         self.geometry = geometry
         self.lattice = build_lattice(int(p.n_theta), step_cells=p.step_cells, mu=p.mu, r0=p.r0,
-                                     heading_scale=p.heading_scale)
+                                     heading_scale=p.heading_scale,
+                                     reverse_penalty=p.reverse_penalty)
+        # ln(rho_ij) of the ascent per (k, slot): 0 forward, -ln(reverse_penalty) backward
+        self._log_preference = np.log(self.lattice.preference).tolist()
         self.n_theta = self.lattice.n_theta
         self.shape = (self.n_theta, geometry.ny, geometry.nx)
         self._pad = self.lattice.pad
         self._decay = math.exp(-p.A * p.dt)
         self._gain = (1.0 - self._decay) / p.A
         padded = (self.n_theta, geometry.ny + 2 * self._pad, geometry.nx + 2 * self._pad)
-        if p.log_domain:
+        # representation: 'ext' (m * 2**e), 'logsumexp' (sign and ln|x|) or 'plain' (x)
+        self._repr = ('plain' if not p.log_domain else
+                      'logsumexp' if p.kernel == 'logsumexp' else 'ext')
+        self._exponent = self._positive = self._negative = None
+        if self._repr == 'logsumexp':
             self._state = np.full(padded, -np.inf)  # ln|x|
             self._positive = np.full(padded, -np.inf)  # ln(x) where x > 0, else -inf
             self._negative = np.zeros(self.shape, dtype=bool)  # sign of x (True: x < 0)
+        elif self._repr == 'ext':
+            self._state = np.zeros(padded)  # mantissa m, 0.5 <= |m| < 1 or 0
+            self._exponent = np.full(padded, ext_kernel.ZERO_EXP, dtype=np.int32)  # e
+            if p.kernel in ('auto', 'numba'):
+                ext_kernel.start_compile()  # in the background: the numpy twin runs meanwhile
         else:
             self._state = np.zeros(padded)  # x
-            self._positive = self._negative = None
         self._dirty = None  # [y0, y1, x0, x1] cells whose neighbourhood changed (log domain)
         self._obstacles = np.zeros((geometry.ny, geometry.nx), dtype=bool)
         self._target = None          # tuple of index arrays (k, iy, ix), or None
@@ -276,7 +304,9 @@ class NeuralField:
         """Advance the dynamics by ``count`` updates (each ``dt`` of model time)."""
         start = time.perf_counter()
         for _ in range(int(count)):
-            if self.params.log_domain:
+            if self._repr == 'ext':
+                self._update_ext()
+            elif self._repr == 'logsumexp':
                 self._update_log()
             else:
                 self._update_linear()
@@ -368,6 +398,53 @@ class NeuralField:
         else:
             d = self._dirty
             self._dirty = [min(d[0], y0), max(d[1], y1), min(d[2], x0), max(d[3], x1)]
+
+    def _kernel_spec(self):
+        """Return the lattice tables and inputs of :func:`neurodyn_nav.core.kernel.update`."""
+        spec = getattr(self, '_spec', None)
+        if spec is None:
+            n = self.n_theta
+            tables = {name: np.zeros((n, 6), dtype=np.int64) for name in ('dx', 'dy', 'k2', 'oi')}
+            weights = np.zeros((n, 6))
+            nslots = np.zeros(n, dtype=np.int64)
+            for k in range(n):
+                for s, (_, dx, dy, k2, w, oi) in enumerate(self._lookup[k]):
+                    tables['dx'][k, s], tables['dy'][k, s] = dx, dy
+                    tables['k2'][k, s], tables['oi'][k, s] = k2, oi
+                    weights[k, s] = w
+                nslots[k] = len(self._lookup[k])
+            spec = self._spec = dict(tables, w=weights, nslots=nslots, pad=self._pad,
+                                     decay=self._decay, gain=self._gain, E=float(self.params.E),
+                                     skip_tol=float(self.params.skip_tol))
+        use_free = self._free is not None
+        spec['free'] = self._free if use_free else np.ones((1, 1, 1), dtype=bool)
+        spec['use_free'] = use_free
+        spec['obstacles'] = self._obstacles
+        if self._target_cell is None:
+            spec['target_k'], spec['tx'], spec['ty'] = -2, 0, 0
+        else:
+            spec['tx'], spec['ty'] = self._target_cell
+            spec['target_k'] = -1 if self._target_heading is None else self._target_heading
+        return spec
+
+    def _update_ext(self):
+        """
+        One update in the extended-exponent representation, over the region that can change.
+
+        The same work skipping as :meth:`_update_log`: only the bounding box of last update's
+        changes, grown by one motion, is recomputed.
+        """
+        if self._dirty is None:
+            self.last_delta = 0.0
+            self.last_new_positive = 0
+            return
+        g, pad = self.geometry, self._pad
+        y0, y1, x0, x1 = self._dirty
+        box = (max(0, y0 - pad), min(g.ny, y1 + pad), max(0, x0 - pad), min(g.nx, x1 + pad))
+        kernel = self.params.kernel
+        self._dirty, self.last_delta, self.last_new_positive = ext_kernel.update(
+            self._state, self._exponent, box, self._kernel_spec(),
+            use_numba=kernel in ('auto', 'numba'), wait=kernel == 'numba')
 
     def _update_log(self):
         """
@@ -489,7 +566,13 @@ class NeuralField:
     def log_activity(self):
         """Return ``ln(x)`` for positive neurons and -inf elsewhere, ``[k, iy, ix]`` (a copy)."""
         interior = self._interior()
-        if self.params.log_domain:
+        if self._repr == 'ext':
+            p, g = self._pad, self.geometry
+            exponent = self._exponent[:, p:p + g.ny, p:p + g.nx]
+            with np.errstate(divide='ignore', invalid='ignore'):
+                return np.where(interior > 0.0,
+                                np.log(interior) + exponent * math.log(2.0), -np.inf)
+        if self._repr == 'logsumexp':
             p, g = self._pad, self.geometry
             return self._positive[:, p:p + g.ny, p:p + g.nx].copy()
         with np.errstate(divide='ignore'):
@@ -498,7 +581,10 @@ class NeuralField:
     def activity(self):
         """Return the activity ``x`` itself, ``[k, iy, ix]`` (float64: may underflow to 0)."""
         interior = self._interior()
-        if not self.params.log_domain:
+        if self._repr == 'ext':
+            p, g = self._pad, self.geometry
+            return np.ldexp(interior, self._exponent[:, p:p + g.ny, p:p + g.nx])
+        if self._repr == 'plain':
             return interior.copy()
         out = np.exp(interior)
         out[self._negative] *= -1.0
@@ -506,9 +592,14 @@ class NeuralField:
 
     def _value(self, k, iy, ix):
         """Return a comparable value of a neuron: ln(x) if x > 0 else -inf."""
-        if self.params.log_domain:
+        if self._repr == 'logsumexp':
             return float(self._positive[k, iy + self._pad, ix + self._pad])
         value = self._state[k, iy + self._pad, ix + self._pad]
+        if self._repr == 'ext':
+            if value <= 0.0:
+                return -math.inf
+            return math.log(value) + int(self._exponent[k, iy + self._pad, ix + self._pad]) * \
+                math.log(2.0)
         return math.log(value) if value > 0.0 else -math.inf
 
     def neighbours(self, neuron):
@@ -545,16 +636,19 @@ class NeuralField:
         """
         Return the command location of eqn (7): the neighbour with the largest activity.
 
-        None when no free neighbour has positive activity.
+        The neighbour ``j`` with the largest ``rho_ij x_j``: ``rho = 1`` for forward motions and
+        ``1/reverse_penalty`` for backward ones (decision 18; with the penalty 1 this is the
+        paper's ``argmax x_j``). None when no free neighbour has positive activity.
 
         Obstacle neurons are never chosen; ties go to the first motion in
         :data:`~neurodyn_nav.core.lattice.MOTION_NAMES` order.
         """
         best, best_value = None, -math.inf
-        for _, candidate in self.neighbours(neuron):
+        preference = self._log_preference[neuron[0]]
+        for slot, candidate in self.neighbours(neuron):
             if self._obstacles[candidate[1], candidate[2]]:
                 continue
-            value = self._value(*candidate)
+            value = self._value(*candidate) + preference[slot]
             if value > best_value:
                 best, best_value = candidate, value
         return best

@@ -16,7 +16,9 @@ zero after rounding to 9 decimals, so mirror-image headings get mirror-image off
 
 The distance ``d_ij = |p_i - p_j|`` is taken in the state space S with one cell and one heading bin
 as unit lengths (``heading_scale`` cells per bin, default 1), and ``w_ij = mu/d_ij`` for
-``0 < d_ij < r0``, else 0 (no connection).
+``0 < d_ij < r0``, else 0 (no connection). With ``reverse_penalty`` > 1 the backward motions get
+``w_ij / reverse_penalty`` (docs/planner.md, decision 18): then ``w_ij = w_ji`` no longer holds,
+since the reverse of a forward motion is a backward one.
 
 Corner rule (docs/planner.md, decision 9): a motion whose straight segment between the two cell
 centres passes through or touches an obstacle cell (closed cells, corners included) is not a
@@ -59,7 +61,10 @@ class Lattice:
     :ivar offsets: int array (n_theta, 6, 3) of (dx, dy, dk) per heading and motion; ``dk`` is the
         signed change of heading bin (wraps around ``n_theta``).
     :ivar distances: float array (n_theta, 6), ``d_ij`` in state-space units.
-    :ivar weights: float array (n_theta, 6), ``w_ij`` (0 where ``d_ij >= r0``).
+    :ivar weights: float array (n_theta, 6), ``w_ij`` (0 where ``d_ij >= r0``), backward ones
+        divided by ``reverse_penalty``.
+    :ivar preference: float array (n_theta, 6), ``rho_ij`` of the ascent: 1 for forward motions,
+        ``1/reverse_penalty`` for backward ones.
     """
 
     n_theta: int
@@ -70,6 +75,8 @@ class Lattice:
     offsets: np.ndarray
     distances: np.ndarray
     weights: np.ndarray
+    reverse_penalty: float = 1.0
+    preference: np.ndarray = None
 
     @property
     def pad(self):
@@ -90,7 +97,8 @@ class Lattice:
                 yield slot, dx, dy, (k + dk) % self.n_theta, float(weight)
 
 
-def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1.0):
+def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1.0,
+                  reverse_penalty=1.0):
     """
     Build the motion lattice.
 
@@ -99,6 +107,7 @@ def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1
     :param mu: weight scale of ``f(d) = mu/d`` (> 0).
     :param r0: connection radius in state-space units (> 0).
     :param heading_scale: length of one heading bin in state-space units [cells per bin] (> 0).
+    :param reverse_penalty: backward motions' weights are divided by it (>= 1; 1: the paper).
     """
     if int(n_theta) != n_theta or n_theta < 4:
         raise ValueError(f'n_theta must be an integer >= 4, got {n_theta!r}')
@@ -106,6 +115,8 @@ def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1
                         ('heading_scale', heading_scale)):
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+    if not (math.isfinite(reverse_penalty) and reverse_penalty >= 1.0):
+        raise ValueError(f'reverse_penalty must be a finite number >= 1, got {reverse_penalty!r}')
     n_theta = int(n_theta)
     dtheta = 2.0 * math.pi / n_theta
     k_max = dtheta / step_cells
@@ -135,9 +146,13 @@ def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1
     spatial = np.hypot(offsets[:, :, 0], offsets[:, :, 1])
     distances = np.sqrt(spatial ** 2 + (heading_scale * offsets[:, :, 2]) ** 2)
     weights = np.where((distances > 0.0) & (distances < r0), mu / distances, 0.0)
+    preference = np.ones((n_theta, 6))
+    preference[:, 3:] = 1.0 / reverse_penalty  # slots 3-5 are the backward motions
+    weights = weights * preference
     return Lattice(n_theta=n_theta, step_cells=float(step_cells), mu=float(mu), r0=float(r0),
                    heading_scale=float(heading_scale), offsets=offsets, distances=distances,
-                   weights=weights)
+                   weights=weights, reverse_penalty=float(reverse_penalty),
+                   preference=preference)
 
 
 def segment_cells(dx, dy):

@@ -3,7 +3,9 @@ The lattice optimum: a plain Dijkstra over the field's own connections (a refere
 
 The planner never uses it. The tests and the closed-loop suite compare planned paths with it:
 the edges are exactly the motions :meth:`NeuralField.neighbours` yields (the same corner masks,
-decision 9), between free neurons, weighted by the distance between cell centres.
+decision 9), between free neurons, weighted by the distance between cell centres; a backward
+motion's length counts :func:`reverse_factor` times, the field's own reverse preference
+(decision 18; 1 with ``reverse_penalty: 1``).
 """
 
 import heapq
@@ -15,13 +17,33 @@ from neurodyn_nav.core.lattice import MOTION_NAMES
 BACKWARD_SLOTS = frozenset(i for i, name in enumerate(MOTION_NAMES) if name.startswith('back'))
 
 
-def shortest_path(field, start, *, forward_only=False, max_nodes=5_000_000):
+def reverse_factor(params):
     """
-    Return ``(length [m], neurons)`` of a shortest lattice path from ``start`` to the target.
+    Return how many times a backward motion's length counts, as the field weighs it.
 
-    ``forward_only`` drops the backward motions. Returns ``(math.inf, [])`` when no target
-    neuron is reachable; raises RuntimeError past ``max_nodes`` settled neurons.
+    The steady state is a soft-min over walks with cost ``ln(A d / (mu rho))`` per hop, so a
+    one-cell backward hop costs ``ln(A reverse_penalty / mu) / ln(A / mu)`` forward hops (2 with
+    the defaults A = 10, mu = 1, reverse_penalty = 10); 1 with ``reverse_penalty`` 1.
     """
+    if params.reverse_penalty <= 1.0:
+        return 1.0
+    base = math.log(params.A / params.mu)
+    if base <= 0.0:
+        return float(params.reverse_penalty)
+    return math.log(params.A * params.reverse_penalty / params.mu) / base
+
+
+def shortest_path(field, start, *, forward_only=False, reverse_factor=None,
+                  max_nodes=5_000_000):
+    """
+    Return ``(cost [m], neurons)`` of a cheapest lattice path from ``start`` to the target.
+
+    The cost is the xy length with backward motions counted ``reverse_factor`` times (None: as
+    the field weighs them, :func:`reverse_factor`; 1.0: plain length). ``forward_only`` drops
+    the backward motions. Returns ``(math.inf, [])`` when no target neuron is reachable; raises
+    RuntimeError past ``max_nodes`` settled neurons.
+    """
+    factor = _reverse_factor(field.params) if reverse_factor is None else float(reverse_factor)
     res = field.geometry.resolution
     obstacles = field.obstacles
     start = tuple(int(v) for v in start)
@@ -45,7 +67,8 @@ def shortest_path(field, start, *, forward_only=False, max_nodes=5_000_000):
         for slot, nxt in field.neighbours(node):
             if obstacles[nxt[1], nxt[2]] or (forward_only and slot in BACKWARD_SLOTS):
                 continue
-            new = cost + res * math.hypot(nxt[2] - ix, nxt[1] - iy)
+            step = res * math.hypot(nxt[2] - ix, nxt[1] - iy)
+            new = cost + (factor * step if slot in BACKWARD_SLOTS else step)
             if new < best.get(nxt, math.inf):
                 best[nxt] = new
                 parent[nxt] = node
@@ -53,8 +76,11 @@ def shortest_path(field, start, *, forward_only=False, max_nodes=5_000_000):
     return math.inf, []
 
 
+_reverse_factor = reverse_factor
+
+
 def shortest_path_length(field, start, **kwargs):
-    """Return the length [m] of a shortest lattice path from ``start`` (``math.inf``: none)."""
+    """Return the cost [m] of a cheapest lattice path from ``start`` (``math.inf``: none)."""
     return shortest_path(field, start, **kwargs)[0]
 
 
