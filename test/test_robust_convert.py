@@ -9,14 +9,16 @@ other exception, so that a node logs it and keeps its last good state.
 import math
 
 from geometry_msgs.msg import Pose, Quaternion
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, HealthCheck, settings, strategies as st
 from nav_msgs.msg import OccupancyGrid, Path
 from neurodyn_nav.core.world import GridGeometry, MapError
 from neurodyn_nav.ros import convert
 import numpy as np
 import pytest
 
-BOUNDED = settings(max_examples=60, deadline=None, derandomize=True)
+# a loaded machine (make test on 2 cores) must not turn slow data generation into a failure
+BOUNDED = settings(max_examples=60, deadline=None, derandomize=True,
+                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 FINITE = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
 

@@ -26,8 +26,10 @@ from neurodyn_nav.core.scenario import Event, Pose, Scenario, Trigger
 from neurodyn_nav.core.world import GridGeometry, inflate, OccupancyMap, save_map
 import numpy as np
 
-FAST = settings(max_examples=25, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+# a loaded machine (make test on 2 cores) must not turn slow data generation into a failure
+CALM = [HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large,
+        HealthCheck.function_scoped_fixture]
+FAST = settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=CALM)
 
 
 @st.composite
@@ -147,7 +149,7 @@ def _bound(field):
     return p.E / (p.A - w), w
 
 
-@settings(max_examples=20, deadline=None, derandomize=True)
+@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=CALM)
 @given(worlds(high=14), st.floats(3.0, 60.0), st.floats(1.0, 1000.0), st.floats(0.01, 1.0),
        st.sampled_from([1.0, 10.0]), st.booleans())
 def test_activity_stays_finite_and_within_its_bound(world, A, E, dt, penalty, log_domain):
@@ -168,7 +170,7 @@ def test_activity_stays_finite_and_within_its_bound(world, A, E, dt, penalty, lo
         assert np.all(x[:, mask] <= 0.0)
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=CALM)
 @given(worlds(high=14))
 def test_a_reachable_goal_is_reached_and_an_unreachable_one_is_reported(world):
     mask, start, goal, n_theta = world
@@ -219,8 +221,7 @@ def closed_loop_worlds(draw):
     return mask, Pose(sx + 0.5, sy + 0.5, yaw), Pose(gx + 0.5, gy + 0.5), events
 
 
-@settings(max_examples=16, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=16, deadline=None, derandomize=True, suppress_health_check=CALM)
 @given(closed_loop_worlds())
 def test_the_closed_loop_never_puts_the_car_inside_an_obstacle(tmp_path, world):
     mask, start, goal, events = world
