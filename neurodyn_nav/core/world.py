@@ -169,7 +169,10 @@ def _read_pnm(path):
         values = raw[pos:].split()
         if len(values) < width * height:
             raise MapError(f'{path}: truncated PGM data ({len(values)} of {width * height})')
-        pixels = np.array([int(v) for v in values[:width * height]], dtype=np.float64)
+        try:
+            pixels = np.array([int(v) for v in values[:width * height]], dtype=np.float64)
+        except ValueError:
+            raise MapError(f'{path}: bad PGM data: pixels must be integers') from None
     return pixels.reshape(height, width) / maxval
 
 
