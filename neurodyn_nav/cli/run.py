@@ -62,10 +62,14 @@ def main(argv=None):
     except (ValueError, OSError) as error:
         print(f'neurodyn-nav run: error: {error}', file=sys.stderr)
         return 2
-    if args.json:
-        pathlib.Path(args.json).write_text(json.dumps(public(result), indent=1))
-    if args.plot:
-        from neurodyn_nav.figures.draw import plot_run
-        plot_run(result, args.plot)
     print(summary(result))
+    try:
+        if args.json:
+            pathlib.Path(args.json).write_text(json.dumps(public(result), indent=1))
+        if args.plot:
+            from neurodyn_nav.figures.draw import plot_run
+            plot_run(result, args.plot)
+    except OSError as error:  # a folder that does not exist, a disk that is full
+        print(f'neurodyn-nav run: error: cannot write the result: {error}', file=sys.stderr)
+        return 2
     return 0
