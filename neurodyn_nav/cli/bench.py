@@ -5,6 +5,13 @@ Speed is measured here, never by timed tests. For each grid: the cost of one ful
 neuron recomputed, the worst case and what the paper's "linear in the number of neurons" refers
 to), and the mean cost per update over a whole run (the log-domain update recomputes only the
 region that changed, so a settled landscape costs almost nothing).
+
+The kernel table (:func:`bench_kernels`) times one full update of each update form at 50 x 30,
+90 x 90, 200 x 200 and 400 x 400 cells x 24 headings, next to a scipy.sparse CSR product over the
+same weights (the plain update ``a x + g (W x+ + I)``) and a large numpy copy (memory bandwidth),
+all in the same process; it rewrites its section of docs/benchmarks.md and
+docs/figures/bench_kernel.png. docs/benchmarks.md is assembled from sections (one function
+each, :data:`SECTIONS`); a section not run this time is kept as it was.
 """
 
 import argparse
@@ -15,7 +22,7 @@ import time
 
 from neurodyn_nav.core.config import share_path
 from neurodyn_nav.core.field import FieldParams, NeuralField
-from neurodyn_nav.core.planner import Planner
+from neurodyn_nav.core.planner import PLANNING, Planner
 from neurodyn_nav.core.robot import CarParams, CarState
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.scenario import load_scenario
@@ -42,6 +49,189 @@ def bench_grid(nx, ny, *, log_domain=True, repeats=5):
     field.set_target(nx * 0.8, ny * 0.8)
     field.update(nx + ny)
     return full_update_ms(field, repeats=repeats)
+
+
+KERNEL_GRIDS = ((50, 30), (90, 90), (200, 200), (400, 400))
+#: Update forms timed in the kernel table: (label, FieldParams keywords).
+KERNEL_FORMS = (
+    ('ext numba', {'kernel': 'numba'}),
+    ('ext numpy', {'kernel': 'numpy'}),
+    ('log-sum-exp', {'kernel': 'logsumexp'}),
+    ('plain (underflows)', {'log_domain': False}),
+)
+
+
+def _landscape(field):
+    """Give every free neuron a positive activity, ln x falling 2.3 per cell from the target."""
+    g = field.geometry
+    iy, ix = np.mgrid[0:g.ny, 0:g.nx]
+    tx, ty = field.target_cell
+    hops = np.hypot(ix - tx, iy - ty)
+    k = np.arange(field.n_theta)[:, None, None]
+    log_x = math.log(field.params.E) - 2.3 * hops[None] - 0.1 * (k % 7)
+    field.set_log_activity(log_x)
+
+
+def csr_weights(field):
+    """Return the field's lateral weights as a scipy.sparse CSR matrix over all neurons."""
+    import scipy.sparse
+    g = field.geometry
+    n = field.n_theta * g.ny * g.nx
+    index = np.arange(n).reshape(field.shape)
+    iy, ix = np.mgrid[0:g.ny, 0:g.nx]
+    rows, cols, values = [], [], []
+    for k in range(field.n_theta):
+        for _, dx, dy, k2, w, oi in field._lookup[k]:
+            jy, jx = iy + dy, ix + dx
+            ok = (jy >= 0) & (jy < g.ny) & (jx >= 0) & (jx < g.nx)
+            if field._free is not None:
+                ok &= field._free[oi]
+            rows.append(index[k][ok])
+            cols.append(index[k2, jy[ok], jx[ok]])
+            values.append(np.full(int(ok.sum()), w))
+    return scipy.sparse.csr_matrix(
+        (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+
+
+def _best_ms(function, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(1000.0 * (time.perf_counter() - start))
+    return float(min(times))
+
+
+def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
+    """
+    Time one full update of every update form and the CSR reference per grid [ms].
+
+    Every form starts from the same landscape (all free neurons positive, as after settling),
+    is given ``touch()`` (every neuron recomputed) and timed over ``repeats`` updates; the best
+    time counts (the machine is shared). The CSR reference is ``a x + g (W max(x, 0) + I)``
+    with ``W`` the same weights (corner masks, reverse penalty) in CSR form.
+    """
+    from neurodyn_nav.core import kernel
+    from neurodyn_nav.core.world import GridGeometry
+    kernel.numba_kernel(wait=True)
+    big = np.ones(64 * 1024 * 1024 // 8)  # 64 MB
+    copy = np.empty_like(big)
+    copy_ms = _best_ms(lambda: np.copyto(copy, big), repeats)
+    bandwidth = 2 * big.nbytes / (copy_ms / 1000.0) / 1e9  # read + write [GB/s]
+    rows = []
+    for nx, ny in grids:
+        geometry = GridGeometry(nx, ny, 1.0, 0.0, 0.0)
+        row = {'grid': f'{nx} x {ny} x 24', 'neurons': nx * ny * 24}
+        for label, keywords in KERNEL_FORMS:
+            if label == 'ext numba' and kernel.numba_kernel() is None:
+                row[label] = None
+                continue
+            field = NeuralField(geometry, FieldParams(**keywords))
+            field.set_target(nx * 0.8, ny * 0.8)
+            _landscape(field)
+
+            def full():
+                field.touch()
+                field.update()
+            row[label] = _best_ms(full, repeats)
+        weights = csr_weights(field)
+        x = np.random.default_rng(0).random(weights.shape[0])
+        inputs = np.zeros_like(x)
+        decay, gain = field._decay, field._gain
+        row['CSR product'] = _best_ms(
+            lambda: decay * x + gain * (weights @ np.maximum(x, 0.0) + inputs), repeats)
+        state = np.zeros(row['neurons'] * 2)  # mantissa + exponent (or ln|x| + sign) ~16 B
+        target = np.empty_like(state)
+        row['state copy'] = _best_ms(lambda: np.copyto(target, state), repeats)
+        rows.append(row)
+        print(f"kernels {row['grid']:>18}: " + ', '.join(
+            f'{k} {v:.2f} ms' for k, v in row.items()
+            if k not in ('grid', 'neurons') and v is not None), flush=True)
+    labels = [label for label, _ in KERNEL_FORMS] + ['CSR product', 'state copy']
+    fits = {}
+    for label in labels:
+        points = [(r['neurons'], r[label]) for r in rows if r.get(label)]
+        if len(points) >= 2:
+            n, t = np.log([p[0] for p in points]), np.log([p[1] for p in points])
+            fits[label] = float(np.polyfit(n, t, 1)[0])
+    return {'rows': rows, 'labels': labels, 'fit_exponent': fits,
+            'copy_bandwidth_gb_s': bandwidth, 'numba': kernel.numba_error() or 'compiled'}
+
+
+def kernel_plot(results, path):
+    """Write the cost of one full update against neurons (log-log) to ``path`` (PNG)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    for label in results['labels']:
+        points = [(r['neurons'], r[label]) for r in results['rows'] if r.get(label)]
+        if points:
+            fit = results['fit_exponent'].get(label)
+            name = f'{label} (slope {fit:.2f})' if fit is not None else label
+            style = '--' if label in ('CSR product', 'state copy') else '-o'
+            ax.loglog(*zip(*points), style, label=name)
+    ax.set_xlabel('neurons (cells x 24 headings)')
+    ax.set_ylabel('one full update [ms]')
+    ax.set_title('Cost of one full update against neurons (best of 5, this machine)')
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def kernel_section(results):
+    """Return the markdown of the kernel table."""
+    labels = results['labels']
+    lines = ['## Kernel: one full update', '',
+             'Every neuron recomputed (`touch()` then `update()`), best of 5, from the same '
+             'landscape (all free neurons positive), on an obstacle-free grid with the default '
+             'corner masks and reverse penalty. The CSR product is the plain update '
+             '`a x + g (W max(x, 0) + I)` with scipy.sparse over the same weights; the state '
+             'copy is a numpy copy of 16 bytes per neuron. Measured in one process by '
+             '`neurodyn-nav bench` (numba kernel: ' + results['numba'] + ').', '',
+             '| grid | neurons | ' + ' | '.join(labels) + ' |',
+             '|---|---|' + '---|' * len(labels)]
+    for row in results['rows']:
+        cells = []
+        for label in labels:
+            value = row.get(label)
+            cells.append('-' if value is None else
+                         f'{value:.2f} ms ({row["neurons"] / value / 1000:.0f} M/s)')
+        lines.append(f"| {row['grid']} | {row['neurons']:,} | " + ' | '.join(cells) + ' |')
+    lines.append('')
+    lines.append('(M/s: million neuron updates per second.) Fitted exponent of cost against '
+                 'neurons: ' + ', '.join(f'{k} {v:.2f}'
+                                         for k, v in results['fit_exponent'].items()) + '. '
+                 f"Memory bandwidth (a 64 MB numpy copy, read + write): "
+                 f"{results['copy_bandwidth_gb_s']:.1f} GB/s.")
+    lines.append('')
+    lines.append('![cost of one full update against neurons](figures/bench_kernel.png)')
+    return '\n'.join(lines) + '\n'
+
+
+#: Sections of docs/benchmarks.md in their order: name -> title line (others add theirs).
+SECTIONS = ('kernel', 'cold start', 'reaction over topics', 'nav2 maps')
+_HEADER = ('# Benchmarks\n\nWritten by `neurodyn-nav bench` (sections are rewritten by the '
+           'benchmark that measures them; the others are kept).\n')
+
+
+def write_section(path, name, markdown):
+    """Replace (or add) section ``name`` of the markdown file ``path``, keeping the others."""
+    path = pathlib.Path(path)
+    text = path.read_text() if path.exists() else _HEADER
+    start, end = f'<!-- section: {name} -->', f'<!-- end: {name} -->'
+    block = f'{start}\n{markdown}{end}\n'
+    if start in text and end in text:
+        before, rest = text.split(start, 1)
+        after = rest.split(end, 1)[1].lstrip('\n')
+        text = before + block + ('\n' + after if after else '')
+    else:
+        text = text.rstrip('\n') + '\n\n' + block
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
 
 
 def bench_scenario(path):
@@ -101,7 +291,7 @@ def bench_nav2_map(path, *, robot_radius=0.15, max_updates=4000):
     status = None
     while field.iterations < max_updates:
         status = planner.cycle(10)
-        if status.state == 'planning' and field.at_target(
+        if status.state == PLANNING and field.at_target(
                 field.rollout(planner.present, 100000)[-1]):
             break
     plan_s = time.perf_counter() - t0
@@ -130,6 +320,7 @@ def bench_controller(kind, *, steps=20000):
 
 
 NAV2_MAPS = ('tb3_sandbox', 'smoothers_world', 'depot')
+DOCS = pathlib.Path(__file__).resolve().parents[2] / 'docs'  # the source tree's docs/
 
 
 def main(argv=None):
@@ -139,8 +330,22 @@ def main(argv=None):
     parser.add_argument('--maps', metavar='DIR', default=None,
                         help='folder with the Nav2 maps (default: the shipped config/maps/nav2)')
     parser.add_argument('--quick', action='store_true', help='skip the Nav2 maps')
+    parser.add_argument('--kernels-only', action='store_true',
+                        help='only the kernel table (docs/benchmarks.md, bench_kernel.png)')
+    parser.add_argument('--docs', metavar='DIR', default=str(DOCS),
+                        help='folder of benchmarks.md and figures/ (default: the source docs/)')
     args = parser.parse_args(argv)
     out = {'grids': {}, 'scenarios': {}, 'nav2_maps': {}, 'controller_us_per_command': {}}
+    docs = pathlib.Path(args.docs)
+    kernels = bench_kernels()
+    out['kernels'] = kernels
+    kernel_plot(kernels, docs / 'figures' / 'bench_kernel.png')
+    write_section(docs / 'benchmarks.md', 'kernel', kernel_section(kernels))
+    print(f'wrote {docs / "benchmarks.md"} and {docs / "figures" / "bench_kernel.png"}')
+    if args.kernels_only:
+        if args.json:
+            pathlib.Path(args.json).write_text(json.dumps(out, indent=1))
+        return 0
     for nx, ny in ((50, 30), (90, 90)):
         for log in (True, False):
             key = f'{nx}x{ny}x24 {"log" if log else "plain"}'

@@ -16,11 +16,13 @@ Nothing here imports rclpy or a message package; the nodes only carry the messag
 from dataclasses import dataclass
 import math
 
+from neurodyn_nav.core import planner
 from neurodyn_nav.core.planner import within_goal
 from neurodyn_nav.core.world import FREE, OCCUPIED
 import numpy as np
 
-REACHED = 'reached'
+#: The judge's verdicts.
+REACHED = planner.REACHED
 COLLIDED = 'collided'
 TIMED_OUT = 'timed out'
 
