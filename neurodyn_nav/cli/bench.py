@@ -22,7 +22,7 @@ import time
 
 from neurodyn_nav.core.config import share_path
 from neurodyn_nav.core.field import FieldParams, NeuralField
-from neurodyn_nav.core.planner import PLANNING, Planner
+from neurodyn_nav.core.planner import Planner, PLANNING
 from neurodyn_nav.core.robot import CarParams, CarState
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.scenario import load_scenario
