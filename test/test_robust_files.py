@@ -119,6 +119,8 @@ SCENARIOS = {
     'map-origin-two-numbers': (None, {'map.yaml': GOOD_MAP.replace('[0.0, 0.0, 0.0]',
                                                                    '[0.0, 0.0]')}, {},
                                "field 'origin' must be [x, y, yaw]"),
+    'map-ascii-pgm-bad-pixel': (None, {}, {'open.pgm': b'P2\n50 30\n255\n' + b'254 ' * 1499 +
+                                           b'x\n'}, 'bad PGM data: pixels must be integers'),
     'map-bad-mode': (None, {'map.yaml': GOOD_MAP.replace('trinary', 'colour')}, {},
                      "field 'mode' must be trinary, scale or raw, got 'colour'"),
 }
@@ -238,6 +240,10 @@ COMMANDS = {
                              'updates_per_step must be an integer >= 1, got 0'),
     'cli-run-unknown-option': (['run', 'x.yaml', '--speed', '3'], 2,
                                'unrecognized arguments: --speed 3'),
+    'cli-run-json-missing-folder': (['run', '{scenario}', '--json', '{tmp}/missing/out.json'], 2,
+                                    'neurodyn-nav run: error: cannot write the result: [Errno 2]'),
+    'cli-run-plot-missing-folder': (['run', '{scenario}', '--plot', '{tmp}/missing/out.png'], 2,
+                                    'neurodyn-nav run: error: cannot write the result: [Errno 2]'),
     'cli-suite-bad-size': (['suite', '--size', 'big'], 2, 'error'),
     'cli-suite-bad-seeds': (['suite', '--seeds', 'a-b'], 2, 'error'),
     'cli-suite-bad-tracking': (['suite', '--tracking', 'fast', '--worlds', '1'], 2, 'error'),
