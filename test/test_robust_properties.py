@@ -21,6 +21,7 @@ import math
 from hypothesis import assume, event, given, HealthCheck, settings, strategies as st
 from neurodyn_nav.core.field import FieldParams, NeuralField
 from neurodyn_nav.core.lattice_optimum import shortest_path
+from neurodyn_nav.core.planner import GOAL_BLOCKED, Planner, PLANNING, STATES, UNREACHABLE
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import Event, Pose, Scenario, Trigger
 from neurodyn_nav.core.world import GridGeometry, inflate, OccupancyMap, save_map
@@ -240,3 +241,48 @@ def test_the_closed_loop_never_puts_the_car_inside_an_obstacle(tmp_path, world):
     assert not result['collided']
     for _, x, y, _ in result['trajectory']:
         assert not world.in_obstacle(x, y), (x, y)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=CALM)
+@given(worlds(high=14), st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13),
+                                           st.integers(1, 4), st.integers(1, 4)), max_size=4),
+       st.integers(0, 2**31 - 1), st.booleans())
+def test_the_planner_api_under_obstacle_layers_that_may_cover_the_goal(world, boxes, seed, cover):
+    """Planner.set_obstacles with any layer (the goal covered too): a state, a legal command."""
+    mask, start, goal, n_theta = world
+    ny, nx = mask.shape
+    planner = Planner(FieldParams(n_theta=n_theta), goal_tolerance=0.0)
+    data = np.where(mask, 100, 0).astype(np.int8)
+    planner.set_map(OccupancyMap(GridGeometry(nx, ny, 1.0, 0.0, 0.0), data))
+    planner.set_goal(goal[0] + 0.5, goal[1] + 0.5)
+    yaw = 2.0 * math.pi * start[2] / n_theta
+    planner.set_pose(start[0] + 0.5, start[1] + 0.5, yaw)
+    rng = np.random.default_rng(seed)
+    layer = np.zeros((ny, nx), dtype=np.int8)
+    for step in range(50):
+        if step in (5, 15, 25, 35) and (boxes or cover):
+            layer[:] = 0
+            if boxes and step in (5, 15):
+                x0, y0, w, h = boxes[int(rng.integers(len(boxes)))]
+                layer[y0:y0 + h, x0:x0 + w] = 100
+            if cover and step == 25:  # a box over the goal: blocked, until step 35 clears it
+                layer[max(0, goal[1] - 1):goal[1] + 2, max(0, goal[0] - 1):goal[0] + 2] = 100
+            layer[planner.present[1], planner.present[2]] = 0
+            planner.set_obstacles(layer, planner.world.geometry)
+        status = planner.cycle(4)
+        assert status.state in STATES
+        obstacles = planner.field.obstacles
+        gx, gy = goal
+        covered = bool(obstacles[gy, gx])
+        assert planner.goal_blocked == covered
+        if covered:
+            event('the layer covered the goal')
+            assert status.state == UNREACHABLE and status.reason == GOAL_BLOCKED
+        if status.state != PLANNING:
+            continue
+        here, there = planner.present, planner.field.neuron_of(*status.command)
+        assert _legal(planner.field, here, there)
+        assert not _touches(obstacles, here, there)
+        planner.set_pose(*status.command)
+        if planner.field.obstacles[planner.present[1], planner.present[2]]:
+            break  # a layer dropped onto the robot: not the planner's doing
