@@ -142,7 +142,8 @@ def load_params(path=None):
         raise ValueError(f'{path}: not valid YAML: {error}') from None
     if not isinstance(spec, dict):
         raise ValueError(f'{path}: expected a mapping keyed by node name')
-    known_nodes = set(NODE_ONLY) | {'headless_runner'}
+    node_only = _node_only()  # the packaged file as it is now
+    known_nodes = set(node_only) | {'headless_runner'}
     unknown = sorted(set(spec) - known_nodes - {'/**'})
     if unknown:
         raise ValueError(f'{path}: unknown node section(s) {unknown}; known: '
@@ -155,7 +156,7 @@ def load_params(path=None):
             values[FIELD_NAMES[name]] = value
         elif name in RUNNER_FROM_PLANNER:
             runner_values[name] = value
-        elif name not in NODE_ONLY['neural_field_planner']:
+        elif name not in node_only['neural_field_planner']:
             raise ValueError(f'{path}: neural_field_planner: unknown parameter {name!r}')
     try:
         params.field = FieldParams.from_dict(values, source=f'{path}: neural_field_planner')
@@ -171,12 +172,12 @@ def load_params(path=None):
             gains[name] = value
         elif name in car_names:
             car[name] = value
-        elif name not in NODE_ONLY['tracking_controller']:
+        elif name not in node_only['tracking_controller']:
             raise ValueError(f'{path}: tracking_controller: unknown parameter {name!r}')
     for name, value in _section(spec, 'robot_simulator', path).items():
         if name in car_names:
             car.setdefault(name, value)
-        elif name not in NODE_ONLY['robot_simulator']:
+        elif name not in node_only['robot_simulator']:
             raise ValueError(f'{path}: robot_simulator: unknown parameter {name!r}')
     try:
         params.tracking = TrackingParams(**gains)
