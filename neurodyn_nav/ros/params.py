@@ -201,7 +201,8 @@ def speed_overrides(speed: float, base: dict) -> dict:
             out[node][name] = float(base[node][name]) * speed
     for node, names in _SOONER.items():
         for name in names:
-            out[node][name] = float(base[node][name]) / speed
+            if name in base.get(node, {}):  # a user's file may leave a timeout at its default
+                out[node][name] = float(base[node][name]) / speed
     planner = base['neural_field_planner']
     out['neural_field_planner']['updates_per_cycle'] = max(
         1, int(round(planner['updates_per_cycle'] * speed)))
