@@ -6,12 +6,13 @@ cannot be used, so that a node can log it and keep its last good state.
 """
 
 import math
+import zlib
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from neurodyn_nav.core import planner as states
-from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap
+from neurodyn_nav.core.world import GridGeometry, MapError, occupied_cells, OccupancyMap
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -133,6 +134,19 @@ def grid_to_msg(data, geometry: GridGeometry, *, frame_id: str, stamp) -> Occupa
     msg.info.origin.orientation.w = 1.0
     msg.data = np.asarray(data, dtype=np.int8).ravel().tolist()
     return msg
+
+
+def layer_digest(data, geometry: GridGeometry) -> str:
+    """
+    Return a short fingerprint (8 hex digits) of an obstacle layer: its occupied cells and grid.
+
+    The ``obstacles`` helper prints it, the planner and the simulator log it for every layer
+    they take, so that one can see (and test) that every node holds the same layer.
+    """
+    occupied = np.ascontiguousarray(occupied_cells(data))
+    grid = repr((geometry.nx, geometry.ny, geometry.resolution, geometry.origin_x,
+                 geometry.origin_y)).encode()
+    return f'{zlib.crc32(np.packbits(occupied).tobytes(), zlib.crc32(grid)):08x}'
 
 
 def activity_to_msg(log_activity, geometry: GridGeometry, *, frame_id: str,

@@ -19,6 +19,7 @@ static map stay obstacles.
 import argparse
 import math
 import sys
+import time
 
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resample, World
@@ -30,6 +31,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 OCCUPIED = 100
+SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer goes out
 
 
 class ObstacleLayer:
@@ -120,9 +122,16 @@ def _parse(argv):
     parser.add_argument('action', choices=('add', 'remove', 'clear'))
     parser.add_argument('coordinates', nargs='*', metavar='X0 Y0 X1 Y1',
                         help='one or more boxes, four numbers each [m]')
-    parser.add_argument('--wait', type=float, default=3.0, metavar='S',
-                        help='wait up to S seconds for the map and the present layer '
+    parser.add_argument('--wait', type=float, default=10.0, metavar='S',
+                        help='wait up to S seconds for the map, the present layer and the subscribers '
                              '(default: %(default)s)')
+    parser.add_argument('--subscribers', type=int, default=0, metavar='N',
+                        help='wait (up to --wait) until at least N nodes subscribe to obstacles; '
+                             'fewer is an error, exit 3 (default: %(default)s, every node '
+                             'the graph shows)')
+    parser.add_argument('--ack-timeout', type=float, default=5.0, metavar='S',
+                        help='every subscriber must acknowledge the layer within S seconds, '
+                             'else exit 3 (default: %(default)s)')
     parser.add_argument('--hold', type=float, default=0.0, metavar='S',
                         help='keep publishing S seconds after every subscriber has the layer '
                              '(inf: until Ctrl-C; default: %(default)s)')
@@ -135,6 +144,32 @@ def _parse(argv):
     else:
         options.boxes = _boxes(options.coordinates, parser)
     return options
+
+
+def _settle_subscribers(node: ObstaclesHelper, options) -> int:
+    """
+    Wait until every subscriber of ``obstacles`` on the graph is matched; return their number.
+
+    The graph (``count_subscribers``) learns of a node before its subscription is matched to our
+    publisher: a layer published in between would miss it (issue 13: "published to 1/2
+    subscriber(s)"). So the helper waits until the matched count has caught up with the graph
+    and neither changed for ``SETTLE`` seconds, and for at least ``--subscribers`` other ones.
+    Our own subscription (to read the present layer) counts on both sides and is not reported.
+    """
+    topic = node.publisher.topic_name
+    state = {'seen': None, 'since': time.monotonic()}
+
+    def settled() -> bool:
+        graph = node.count_subscribers(topic)
+        matched = node.publisher.get_subscription_count()
+        if (graph, matched) != state['seen']:
+            state['seen'], state['since'] = (graph, matched), time.monotonic()
+        others = matched - 1
+        return matched >= graph and others >= options.subscribers and \
+            time.monotonic() - state['since'] >= SETTLE
+
+    spin.spin_until_stopped(node, until=settled, timeout=options.wait)
+    return max(0, node.publisher.get_subscription_count() - 1)
 
 
 def _run(node: ObstaclesHelper, options) -> int:
@@ -157,8 +192,9 @@ def _run(node: ObstaclesHelper, options) -> int:
     elif options.action == 'clear':
         data, geometry = None, GridGeometry(1, 1, 1.0, 0.0, 0.0)  # no occupied cell: clears
     else:
-        print(f'obstacles: error: no map and no obstacles layer within {options.wait:g} s on '
-              f'{node.publisher.topic_name}: start the scenario driver (or a map server) first',
+        print(f'obstacles: error: no map on {node.resolve_topic_name("map")} and no obstacles '
+              f'layer on {node.publisher.topic_name} within {options.wait:g} s: start the '
+              'scenario driver (or a map server) first, or give more --wait',
               file=sys.stderr)
         return 1
     layer = ObstacleLayer(geometry, data)
@@ -169,12 +205,37 @@ def _run(node: ObstaclesHelper, options) -> int:
         cells = layer.add(box) if options.action == 'add' else layer.remove(box)
         if cells == 0:
             log.warning(f'box {box} lies outside the grid: nothing to {options.action}')
+    expected = _settle_subscribers(node, options)
+    if spin.stop_requested:
+        print('obstacles: stopped before the layer was published', file=sys.stderr)
+        return 0
+    if expected < options.subscribers:
+        print(f'obstacles: error: {expected} subscriber(s) of {node.publisher.topic_name} '
+              f'within {options.wait:g} s, expected {options.subscribers}: layer not published',
+              file=sys.stderr)
+        return 3
     node.publisher.publish(layer.to_msg(frame_id=options.frame_id,
                                         stamp=node.get_clock().now().to_msg()))
-    node.publisher.wait_for_all_acked(Duration(seconds=2.0))
+    # every matched subscriber acknowledges (reliable); one that joins meanwhile gets the layer
+    # from the transient-local history, so wait again until the count no longer grows
+    acked = True
+    for _ in range(5):
+        acked = node.publisher.wait_for_all_acked(Duration(seconds=options.ack_timeout))
+        now = max(0, node.publisher.get_subscription_count() - 1)
+        if not acked or now <= expected:
+            break
+        expected = now
+    digest = convert.layer_digest(layer.data(), geometry)
     print(f'obstacles: {options.action}: layer of {geometry.nx} x {geometry.ny} cells now has '
-          f'{layer.occupied} occupied (was {before}); published to '
-          f'{node.count_subscribers(node.publisher.topic_name)} subscriber(s)', flush=True)
+          f'{layer.occupied} occupied (was {before}), layer {digest}; ', end='', flush=True)
+    if not acked:
+        print(f'NOT acknowledged by every subscriber within {options.ack_timeout:g} s',
+              flush=True)
+        print(f'obstacles: error: the layer was lost by at least one of the {expected} '
+              f'subscriber(s) of {node.publisher.topic_name}: the nodes may disagree; run it '
+              'again', file=sys.stderr, flush=True)
+        return 3
+    print(f'published to {expected}/{expected} subscriber(s), all acknowledged', flush=True)
     spin.spin_until_stopped(node, timeout=options.hold)
     return 0
 
