@@ -166,7 +166,8 @@ class PlannerNode(Node):
             self._reject('obstacles', str(error))
             return
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells')
+        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
+                               f'(layer {convert.layer_digest(data, geometry)})')
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')
