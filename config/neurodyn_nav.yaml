@@ -23,11 +23,17 @@ neural_field_planner:
                               # tracking error (it overshoots a 45 deg corner of the lattice path
                               # by about 1 m); the headless runner's default too, and a
                               # scenario's robot_radius overrides it (docs/closed_loop.md)
+    planning_resolution: 1.0  # [m] the field's cell: a finer map is reduced conservatively
+                              # (Nav2 Smac's downsample_costmap); 1.0 = the car below (l 1 m,
+                              # phi_max 0.60 rad) at 24 headings, docs/planner.md decision 22;
+                              # 0: plan at the map's own resolution (the paper)
     unknown_is_obstacle: true
     frame_id: map
     # the node
     update_rate: 20.0         # [Hz] planner cycles (read-only)
     updates_per_cycle: 1      # network updates per cycle
+    spread_budget: 0.8        # while the activity has not reached the robot, updates fill this
+                              # fraction of the cycle period (0: updates_per_cycle only)
     horizon: 12               # [lattice steps] rollout published on plan
     goal_heading: true        # the goal's orientation counts (a zero quaternion: any heading)
     goal_tolerance: 0.75      # [m] the robot this close to the goal has reached it

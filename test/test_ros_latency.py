@@ -1,15 +1,20 @@
 """
-The planner's reaction latency and CPU use at its default rate, measured on a real process.
+The planner's cold start, reaction latency and CPU use at its default rate, on a real process.
 
 One planner process with config/neurodyn_nav.yaml as shipped (20 cycles/s, one network update
-per cycle) on the 90 x 90 x 24 house; the test publishes the map, the goal and a stationary
-robot's odometry. CPU use is read from /proc/<pid>/stat while the activity spreads from the goal
-and once it has settled. Then, ``TRIALS`` times, a one-cell box is put on the command location
-(``robot_radius`` 0 for this test, so that the box covers that cell only): the latency is the
-time from the publication of the box to the first command pose that differs (the robot would
-steer elsewhere); the box is then removed, and the command comes back.
+per cycle, the spreading slices of decision 20) on the 90 x 90 x 24 house with door L closed;
+the test publishes the map, the goal and a stationary robot's odometry, from the upper-left
+corner to the upper-right one (the longest route of the house: 134 lattice hops, 166 m). The
+cold start is the time from the publication of the goal to the first command pose. CPU use is
+read from /proc/<pid>/stat before the goal, while the activity spreads and once it has settled.
+Then, ``TRIALS`` times, a one-cell box is put on the command location (``robot_radius`` 0 for
+this test, so that the box covers that cell only): the latency is the time from the publication
+of the box to the first command pose that differs (the robot would steer elsewhere); the box is
+then removed, and the command comes back. The figures are printed (and drawn into
+docs/benchmarks.md by ``neurodyn-nav bench``); the bounds asserted here are loose on purpose.
 """
 
+import math
 import os
 import random
 import statistics
@@ -27,9 +32,10 @@ from ros_util import stop
 # again once (pytest-rerunfailures); a second miss fails.
 pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
 
-TRIALS = 24
-START = (8.0, 75.0, 0.0)
-GOAL = (80.0, 75.0)
+TRIALS = 50
+MAP = 'house_door_closed'
+START = (2.5, 87.5, math.pi)
+GOAL = (87.5, 87.5)
 WINDOW = 5.0  # [s] of each CPU measurement
 
 
@@ -63,8 +69,8 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
     probe, process = planner
     defaults = read_params_file(PARAMS)['neural_field_planner']
     assert defaults['update_rate'] == 20.0 and defaults['updates_per_cycle'] == 1
-    geometry = load_map(MAPS / 'house_door_open.yaml').geometry
-    probe.map_pub.publish(map_msg('house_door_open', probe.node))
+    geometry = load_map(MAPS / f'{MAP}.yaml').geometry
+    probe.map_pub.publish(map_msg(MAP, probe.node))
     probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
 
     robot = list(START)
@@ -77,7 +83,11 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
     probe.wait_for_subscribers(probe.goal_pub)
     assert probe.wait_for_state('waiting for goal', 20.0), probe.state
     idle = cpu_percent(probe, process.pid, WINDOW)
+    sent = time.monotonic()
     probe.send_goal(*GOAL)
+    assert spin_until(probe.node, lambda: probe.commands and probe.commands[-1][0] > sent,
+                      30.0), probe.state
+    cold_start = probe.commands[-1][0] - sent
     spreading = cpu_percent(probe, process.pid, WINDOW)
     assert probe.wait_for_state('planning', 30.0), probe.state
     spin_for(probe.node, 20.0 - WINDOW)  # 400 updates: more than the house needs to settle
@@ -113,13 +123,17 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
     during = 100.0 * (cpu_seconds(process.pid) - trials_cpu) / (time.monotonic() - trials_began)
 
     ms = sorted(1000.0 * t for t in latencies)
+    print(f'cold start (goal published -> first command pose, {MAP}, 134 hops): '
+          f'{cold_start:.3f} s')
     print(f'planner CPU at the default rate (20 cycles/s x 1 update, 90 x 90 x 24 house): '
-          f'{idle:.1f} % waiting for a goal, {spreading:.1f} % while the activity spreads '
-          f'({WINDOW:g} s after the goal), {settled:.1f} % settled, {during:.1f} % during the '
-          f'latency trials; {iterations} updates at {ms_per_update:.2f} ms each')
+          f'{idle:.1f} % waiting for a goal, {spreading:.1f} % in the {WINDOW:g} s after the '
+          f'first command, {settled:.1f} % settled, {during:.1f} % during the latency trials; '
+          f'{iterations} updates at {ms_per_update:.2f} ms each')
     print(f'obstacle reaction latency over {TRIALS} trials (box published -> changed command '
-          f'pose): median {statistics.median(ms):.1f} ms, worst {ms[-1]:.1f} ms, best '
+          f'pose): median {statistics.median(ms):.1f} ms, 99th percentile '
+          f'{ms[min(len(ms) - 1, int(0.99 * len(ms)))]:.1f} ms, worst {ms[-1]:.1f} ms, best '
           f'{ms[0]:.1f} ms')
-    assert len(latencies) >= 20
+    assert len(latencies) == TRIALS
+    assert cold_start < 10.0  # loose: the 0.3 s target is a figure of neurodyn-nav bench
     assert statistics.median(ms) < 150.0 and ms[-1] < 500.0
     assert settled < 25.0

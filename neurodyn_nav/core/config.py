@@ -53,7 +53,7 @@ FIELD_NAMES = {_FIELD_RENAMES.get(f.name, f.name): f.name for f in fields(FieldP
 
 #: Parameters of the planner's section that the headless runner takes into its RunOptions.
 RUNNER_FROM_PLANNER = ('robot_radius', 'goal_tolerance', 'horizon', 'required_movement_radius',
-                       'movement_time_allowance')
+                       'movement_time_allowance', 'planning_resolution')
 
 #: The packaged parameter file: the product's defaults, for the nodes and the headless runner.
 PACKAGED = 'config/neurodyn_nav.yaml'

@@ -30,6 +30,7 @@ neighbour relation symmetric.
 
 from dataclasses import dataclass
 from fractions import Fraction
+import functools
 import math
 
 import numpy as np
@@ -155,6 +156,7 @@ def build_lattice(n_theta=24, *, step_cells=1.0, mu=1.0, r0=2.0, heading_scale=1
                    preference=preference)
 
 
+@functools.lru_cache(maxsize=None)  # exact fractions are slow: an obstacle change waited 8 ms
 def segment_cells(dx, dy):
     """
     Return the cells ``(cx, cy)`` (relative to the start cell) that a motion's segment touches.

@@ -9,10 +9,13 @@ any of it. Bad input raises ValueError (MapError, GoalError) and leaves the plan
 
 from dataclasses import dataclass
 import math
+import time
 
 from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
 from neurodyn_nav.core.lattice import MOTION_NAMES
-from neurodyn_nav.core.world import MapError, OccupancyMap, World
+from neurodyn_nav.core.robot import CURVATURE_MARGIN
+from neurodyn_nav.core.world import (coarse_geometry, downsample, downsample_factor, MapError,
+                                     OccupancyMap, World)
 import numpy as np
 
 WAITING_FOR_MAP = 'waiting for map'
@@ -32,6 +35,20 @@ GOAL_BLOCKED = 'the obstacles cover the goal'
 #: Largest field (cells x headings) a map may give: about 20 bytes a neuron while it plans, so
 #: about 1 GiB (docs/robustness.md); a larger map is refused with a MapError.
 MAX_NEURONS = 50_000_000
+
+
+def car_planning_resolution(car, n_theta=24, *, step_cells=1.0, margin=CURVATURE_MARGIN):
+    """
+    Return the planning resolution [m] on which one lattice motion is a feasible arc of ``car``.
+
+    A lattice turn changes the heading by one bin (2 pi / ``n_theta``) over ``step_cells``
+    cells, a curvature of ``(2 pi / n_theta) / (step_cells * resolution)``; the car (a
+    :class:`neurodyn_nav.core.robot.CarParams`) turns ``margin`` times tighter than the lattice
+    (docs/planner.md, decision 15), so the cell is ``margin (2 pi / n_theta) / (step_cells
+    k_max)``: 1.0 m for the default car (l = 1 m, phi_max 0.60 rad) at 24 headings, 0.2 m for a
+    car of l = 0.2 m with the same steering angle (docs/planner.md, decision 22).
+    """
+    return margin * (2.0 * math.pi / n_theta) / (step_cells * car.k_max)
 
 
 def within_goal(x, y, yaw, goal, tolerance, yaw_tolerance):
@@ -64,9 +81,17 @@ class Planner:
     """World, field, goal and present location; :meth:`cycle` runs the network and reads it out."""
 
     def __init__(self, field_params=None, *, robot_radius=0.0, unknown_is_obstacle=True,
-                 horizon=12, goal_tolerance=0.0, goal_yaw_tolerance=math.pi / 4):
+                 horizon=12, goal_tolerance=0.0, goal_yaw_tolerance=math.pi / 4,
+                 planning_resolution=None):
         """
         Create an empty planner (no map yet).
+
+        ``planning_resolution`` [m]: the field's cell (Nav2 Smac's ``downsample_costmap``); a
+        map of finer cells is reduced by the largest integer factor that keeps the coarse cell
+        no larger, conservatively (a coarse cell is an obstacle if any fine cell is, after
+        inflation: :func:`neurodyn_nav.core.world.downsample`). Goals, poses, commands and plans
+        stay in map coordinates. None (or a value at or below the map's resolution): the map's
+        own resolution, the paper (docs/planner.md, decision 22).
 
         ``robot_radius`` [m] inflates obstacles; ``horizon`` [steps] is the rollout length.
         ``goal_tolerance`` [m] > 0 also counts a tracked pose (:meth:`track_pose`) within that
@@ -85,6 +110,9 @@ class Planner:
             raise ValueError(f'goal_tolerance must be >= 0, got {goal_tolerance!r}')
         self.goal_tolerance = float(goal_tolerance)
         self.goal_yaw_tolerance = float(goal_yaw_tolerance)
+        downsample_factor(1.0, planning_resolution)  # a bad value raises here
+        self.planning_resolution = planning_resolution
+        self.factor = 1           # fine cells per planning cell along x and y
         self._pose = None       # last tracked pose (x, y, yaw)
         self.world = None
         self.field = None
@@ -106,7 +134,9 @@ class Planner:
         """
         if not isinstance(occupancy_map, OccupancyMap):
             raise MapError(f'expected an OccupancyMap, got {type(occupancy_map).__name__}')
-        g, headings = occupancy_map.geometry, int(self.field_params.n_theta)
+        factor = downsample_factor(occupancy_map.geometry.resolution, self.planning_resolution)
+        g = coarse_geometry(occupancy_map.geometry, factor)
+        headings = int(self.field_params.n_theta)
         if g.nx * g.ny * headings > MAX_NEURONS:
             raise MapError(f'map of {g.nx} x {g.ny} cells x {headings} headings = '
                            f'{g.nx * g.ny * headings:,} neurons is more than the planner takes '
@@ -114,16 +144,18 @@ class Planner:
                            'smaller map')
         world = World(occupancy_map, robot_radius=self.robot_radius,
                       unknown_is_obstacle=self.unknown_is_obstacle)
-        same = self.field is not None and self.field.geometry == world.geometry
-        field = self.field if same else NeuralField(world.geometry, self.field_params)
+        same = self.field is not None and self.field.geometry == g
+        field = self.field if same else NeuralField(g, self.field_params)
         goal = self.goal
-        if goal is not None and not world.is_free(goal[0], goal[1]):  # the static map only
+        static = downsample(world.occupied(), factor)  # the static map only
+        cell = None if goal is None else g.cell_of(goal[0], goal[1])
+        if goal is not None and (cell is None or static[cell[1], cell[0]]):
             field.clear_target()  # keep the map, drop a goal now off it or inside an obstacle
             goal = None
         if self._dynamic is not None:
             world.set_layer(*self._dynamic)
         dropped = self.goal is not None and goal is None
-        self.world, self.field, self.goal = world, field, goal
+        self.world, self.field, self.goal, self.factor = world, field, goal, factor
         if not same:
             self.present = None
             self.goal_blocked = False
@@ -139,15 +171,23 @@ class Planner:
         UNREACHABLE with reason GOAL_BLOCKED and the robot stops) and set again once the cell
         is free. The world and the field therefore always hold the same obstacles.
         """
-        occupied = self.world.occupied()
+        occupied = self.planning_mask()
         goal = self.goal
-        covered = goal is not None and not self.world.is_free(goal[0], goal[1])
+        covered = goal is not None and not self._free_cell(occupied, goal[0], goal[1])
         if covered and self.field.target_cell is not None:
             self.field.clear_target()
         self.field.set_obstacles(occupied)
         if goal is not None and not covered and (self.goal_blocked or retarget):
             self.field.set_target(*goal)
         self.goal_blocked = covered
+
+    def planning_mask(self):
+        """Return the field's obstacles: the world's, inflated, reduced by :attr:`factor`."""
+        return downsample(self.world.occupied(), self.factor)
+
+    def _free_cell(self, mask, x, y):
+        cell = self.field.geometry.cell_of(x, y)
+        return cell is not None and not mask[cell[1], cell[0]]
 
     def set_obstacles(self, data, geometry):
         """
@@ -294,13 +334,53 @@ class Planner:
         return len(directions) > 1
 
     # ----------------------------------------------------------------------------- cycle
-    def cycle(self, updates=1):
-        """Run ``updates`` network updates and read out the command location and the plan."""
+    def spreading(self):
+        """
+        Return True while the present target's activity has not reached the present location.
+
+        After a goal, a map or a change that cut the front, until the robot is in the
+        landscape; False once it is, or once the activity has stopped spreading short of it
+        (unreachable), and with no goal, no field or no present location.
+        """
+        if self.field is None or self.goal is None or self.present is None or \
+                self.goal_blocked:
+            return False
+        return not self.field.in_reach(self.present) and \
+            not self.field.unreachable_from(self.present)
+
+    def spread(self, budget, *, cost=0.0):
+        """
+        Run updates while :meth:`spreading`, until another would overrun ``budget`` [s].
+
+        ``cost`` [s]: the expected cost of the first update (0: at least one update runs while
+        spreading). Returns :meth:`spreading` afterwards.
+        """
+        deadline = time.perf_counter() + budget
+        while self.spreading() and time.perf_counter() + cost <= deadline:
+            start = time.perf_counter()
+            self.field.update(1)
+            cost = time.perf_counter() - start
+        return self.spreading()
+
+    def cycle(self, updates=1, *, budget=0.0):
+        """
+        Run ``updates`` network updates and read out the command location and the plan.
+
+        ``budget`` [s] > 0: while the activity has not reached the present location
+        (:meth:`spreading`: the cold start after a goal, a map or a cut front), keep updating
+        until it has, or until another update would overrun ``budget`` seconds of this call
+        (docs/planner.md, decision 20). Once the robot is in the landscape, ``updates`` a cycle
+        again. 0 keeps the paper's fixed rate.
+        """
         if self.field is None:
             return PlanStatus(WAITING_FOR_MAP)
         if self.goal is None:
             return PlanStatus(WAITING_FOR_GOAL)
+        began = time.perf_counter()
         self.field.update(updates)
+        if budget > 0.0:
+            spent = time.perf_counter() - began
+            self.spread(budget - spent, cost=spent / max(1, updates))
         stats = {'ms_per_update': self.field.ms_per_update, 'iterations': self.field.iterations}
         if self.present is None:
             return PlanStatus(WAITING_FOR_POSE, **stats)

@@ -21,7 +21,7 @@ import time
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
-from neurodyn_nav.core.planner import Planner
+from neurodyn_nav.core.planner import car_planning_resolution, Planner
 from neurodyn_nav.core.robot import CarParams, CarState, step
 from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
 from neurodyn_nav.core.world import load_map
@@ -46,6 +46,9 @@ class RunOptions:
     #                              the parameter file's neural_field_planner.robot_radius, else 0)
     required_movement_radius: float = loop.ProgressParams.required_movement_radius  # [m]
     movement_time_allowance: float = loop.ProgressParams.movement_time_allowance  # [s]
+    planning_resolution: float = 0.0  # [m] the field's cell (0: the map's own, the paper;
+    #                                   None: from the car, docs/planner.md decision 22; the
+    #                                   packaged file's 1.0 is its car's)
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -67,6 +70,10 @@ class RunOptions:
         if self.robot_radius is not None and not (
                 math.isfinite(self.robot_radius) and self.robot_radius >= 0.0):
             raise ValueError(f'robot_radius must be >= 0, got {self.robot_radius!r}')
+        if self.planning_resolution is not None and not (
+                math.isfinite(self.planning_resolution) and self.planning_resolution >= 0.0):
+            raise ValueError(f'planning_resolution must be >= 0, got '
+                             f'{self.planning_resolution!r}')
         loop.ProgressParams(self.required_movement_radius, self.movement_time_allowance)\
             .validate()
         return self
@@ -94,7 +101,7 @@ class Simulation:
     """A scenario's planner (world + field) and its pending events, shared by every mode."""
 
     def __init__(self, scenario, field_params=None, *, horizon=12, goal_tolerance=0.0,
-                 robot_radius=None):
+                 robot_radius=None, planning_resolution=None):
         """Load the scenario's map and set start and goal; raise ValueError on bad input."""
         self.scenario = scenario
         params = field_params or FieldParams()
@@ -102,7 +109,8 @@ class Simulation:
         if robot_radius is None:
             robot_radius = scenario.robot_radius or 0.0
         self.planner = Planner(params, robot_radius=robot_radius, horizon=horizon,
-                               goal_tolerance=goal_tolerance)
+                               goal_tolerance=goal_tolerance,
+                               planning_resolution=planning_resolution)
         self.planner.set_map(load_map(scenario.map_path))
         self.world, self.field = self.planner.world, self.planner.field
         start = scenario.start
@@ -157,8 +165,12 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
     options = (options or RunOptions()).validate()
     wall_start = time.perf_counter()
     tolerance = options.goal_tolerance if options.tracking != 'none' else 0.0
+    resolution = options.planning_resolution
+    if resolution is None:
+        resolution = car_planning_resolution(car_params or CarParams(), scenario.headings,
+                                             step_cells=(field_params or FieldParams()).step_cells)
     sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance,
-                     robot_radius=clearance(scenario, options))
+                     robot_radius=clearance(scenario, options), planning_resolution=resolution)
     if options.tracking == 'none':
         result = _run_lattice(sim, options)
     else:

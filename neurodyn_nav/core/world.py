@@ -401,6 +401,47 @@ class World:
         return cell is None or bool(self.raw_mask()[cell[1], cell[0]])
 
 
+def downsample_factor(resolution, planning_resolution):
+    """
+    Return the integer factor that takes cells of ``resolution`` to ``planning_resolution`` [m].
+
+    The largest factor whose coarse cell is no larger than ``planning_resolution`` (at least 1);
+    None or a planning resolution at or below the map's gives 1: the map's own resolution.
+    """
+    if planning_resolution is None:
+        return 1
+    if not (math.isfinite(planning_resolution) and planning_resolution >= 0.0):
+        raise MapError(f'planning_resolution must be a finite number >= 0, got '
+                       f'{planning_resolution!r}')
+    return max(1, int(math.floor(planning_resolution / resolution + 1e-9)))
+
+
+def coarse_geometry(geometry, factor):
+    """Return ``geometry`` reduced by ``factor``: the same origin, cells ``factor`` times wider."""
+    if factor == 1:
+        return geometry
+    return GridGeometry(-(-geometry.nx // factor), -(-geometry.ny // factor),
+                        geometry.resolution * factor, geometry.origin_x, geometry.origin_y)
+
+
+def downsample(mask, factor):
+    """
+    Reduce a bool obstacle mask ``[iy, ix]`` by an integer ``factor``, conservatively.
+
+    A coarse cell is an obstacle when any of its fine cells is (Nav2 Smac's
+    ``downsample_costmap`` takes the costliest cell too); the part of an edge cell that lies
+    beyond the map counts as an obstacle. Pass the mask after inflation.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if factor == 1:
+        return mask
+    ny, nx = mask.shape
+    cy, cx = -(-ny // factor), -(-nx // factor)
+    padded = np.ones((cy * factor, cx * factor), dtype=bool)
+    padded[:ny, :nx] = mask
+    return padded.reshape(cy, factor, cx, factor).any(axis=(1, 3))
+
+
 def resample(data, source, target):
     """
     Resample a grid ``data`` [iy, ix] in ``source`` geometry onto ``target`` geometry.

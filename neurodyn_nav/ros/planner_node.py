@@ -30,6 +30,10 @@ from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
 
 
+#: [s] period of the slices that spread the activity while it has not reached the robot
+SLICE = 0.01
+
+
 def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
@@ -47,6 +51,10 @@ class PlannerNode(Node):
             'robot_radius', defaults.robot_radius, 'obstacle inflation (robot radius and the '
             "clearance for the car's tracking error, docs/closed_loop.md) [m]", low=0.0,
             high=BIG)
+        planning_resolution = params.declare(
+            'planning_resolution', defaults.planning_resolution, "the field's cell: a finer map "
+            "is reduced conservatively (0: the map's own, the paper; docs/planner.md, decision "
+            '22) [m]', low=0.0, high=BIG)
         unknown = params.declare('unknown_is_obstacle', True,
                                  'unknown map cells (-1) count as obstacles')
         self._frame = params.declare('frame_id', 'map', 'frame of map, goals, odometry, plans')
@@ -55,6 +63,12 @@ class PlannerNode(Node):
         self._updates = params.declare(
             'updates_per_cycle', 1, 'network updates per cycle', low=1, high=10000,
             read_only=False, on_change=lambda v: setattr(self, '_updates', v))
+        self._spread_fraction = params.declare(
+            'spread_budget', 0.8, 'while the activity has not reached the robot (after a goal, '
+            'a map or a cut front), updates fill this fraction of the time (0: '
+            'updates_per_cycle only, the paper; docs/planner.md, decision 20)', low=0.0,
+            high=1.0, read_only=False,
+            on_change=lambda v: setattr(self, '_spread_fraction', v))
         horizon = params.declare(
             'horizon', defaults.horizon, 'rollout length published on plan [lattice steps]',
             low=1, high=10000,
@@ -97,7 +111,7 @@ class PlannerNode(Node):
             self._planner = core.Planner(
                 field_params, robot_radius=robot_radius, unknown_is_obstacle=unknown,
                 horizon=horizon, goal_tolerance=goal_tolerance,
-                goal_yaw_tolerance=goal_yaw_tolerance)
+                goal_yaw_tolerance=goal_yaw_tolerance, planning_resolution=planning_resolution)
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self._odom = None  # (x, y, yaw, monotonic receive time [s])
@@ -119,6 +133,9 @@ class PlannerNode(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
         self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
         self._timer = self.create_timer(1.0 / rate, self._cycle)
+        self._spread_timer = self.create_timer(SLICE, self._spread)
+        self._spread_timer.cancel()  # runs only while the activity spreads (decision 20)
+        self._spread_began = self._spread_busy = 0.0
         self.get_logger().info(
             f'planner: {field_params.n_theta} headings, A={field_params.A:g}, '
             f'mu={field_params.mu:g}, r0={field_params.r0:g}, E={field_params.E:g}; '
@@ -146,7 +163,9 @@ class PlannerNode(Node):
             self.get_logger().warning(self._problem)
         if self._pending_goal is not None:
             goal, self._pending_goal = self._pending_goal, None
-            self._on_goal(goal)
+            self._on_goal(goal)  # it cycles
+        else:
+            self._cycle()  # the change takes effect now, not at the next tick (decision 21)
 
     def _on_obstacles(self, msg: OccupancyGrid) -> None:
         try:
@@ -166,11 +185,13 @@ class PlannerNode(Node):
             self._reject('obstacles', str(error))
             return
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
-                               f'(layer {convert.layer_digest(data, geometry)})')
+        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells')
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')
+        # the change takes effect now, not at the next tick (decision 21); the reach restarts
+        # with the new obstacles, and the slices of _spread regrow it
+        self._cycle()
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
@@ -188,6 +209,7 @@ class PlannerNode(Node):
         self._problem = ''
         heading = 'any heading' if yaw is None else f'heading {yaw:.3f} rad'
         self.get_logger().info(f'goal: ({x:.2f}, {y:.2f}), {heading}')
+        self._cycle()  # the change takes effect now, not at the next tick (decision 21)
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -200,7 +222,27 @@ class PlannerNode(Node):
         self._odom = (x, y, yaw, time.monotonic())
 
     # ------------------------------------------------------------------------------- cycle
-    def _cycle(self) -> None:
+    def _spread(self) -> None:
+        """
+        Spread the activity in slices while it has not reached the robot (decision 20).
+
+        Each tick of the slice timer runs updates for at most ``SLICE`` x ``spread_budget``
+        seconds (at least one), and skips while the updates have taken more than
+        ``spread_budget`` of the time since the spreading began: between two slices the
+        executor takes the messages, so an obstacle waits at most one update. The first
+        command is published as soon as the activity is at the robot; then the timer stops.
+        """
+        now = time.monotonic()
+        if self._spread_busy > self._spread_fraction * (now - self._spread_began):
+            return
+        still = self._planner.spread(SLICE * self._spread_fraction)
+        self._spread_busy += time.monotonic() - now
+        if not still:
+            self._spread_timer.cancel()
+            self._cycle(spread=False)  # publish at once
+
+    def _cycle(self, spread=True) -> None:
+        """One planner cycle: odometry in, the core's cycle, plan and command out."""
         self._cycles += 1
         fresh = self._odom is not None and \
             time.monotonic() - self._odom[3] <= self._odom_timeout
@@ -229,6 +271,10 @@ class PlannerNode(Node):
             self._command_pub.publish(convert.pose_stamped(*status.command, frame_id=self._frame,
                                                            stamp=stamp))
         self._publish_status(status, stamp)
+        if spread and self._spread_fraction > 0.0 and self._spread_timer.is_canceled() \
+                and self._planner.spreading():
+            self._spread_began, self._spread_busy = time.monotonic(), 0.0
+            self._spread_timer.reset()
         if self._activity_every and self._cycles % self._activity_every == 0 \
                 and self._planner.field is not None:
             self._activity_pub.publish(convert.activity_to_msg(
