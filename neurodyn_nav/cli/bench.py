@@ -154,7 +154,9 @@ def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
         if len(points) >= 2:
             n, t = np.log([p[0] for p in points]), np.log([p[1] for p in points])
             fits[label] = float(np.polyfit(n, t, 1)[0])
+    import os
     return {'rows': rows, 'labels': labels, 'fit_exponent': fits,
+            'load_average': [round(v, 2) for v in os.getloadavg()], 'cpus': os.cpu_count(),
             'copy_bandwidth_gb_s': bandwidth, 'numba': kernel.numba_error() or 'compiled'}
 
 
@@ -191,7 +193,9 @@ def kernel_section(results):
              'corner masks and reverse penalty. The CSR product is the plain update '
              '`a x + g (W max(x, 0) + I)` with scipy.sparse over the same weights; the state '
              'copy is a numpy copy of 16 bytes per neuron. Measured in one process by '
-             '`neurodyn-nav bench` (numba kernel: ' + results['numba'] + ').', '',
+             '`neurodyn-nav bench` (numba kernel: ' + results['numba'] + f"; {results['cpus']} "
+             f"CPUs, load average {results['load_average'][0]} when it ended: on a shared "
+             'machine the absolute times vary, the ratios within one run less).', '',
              '| grid | neurons | ' + ' | '.join(labels) + ' |',
              '|---|---|' + '---|' * len(labels)]
     for row in results['rows']:
@@ -205,7 +209,7 @@ def kernel_section(results):
     lines.append('(M/s: million neuron updates per second.) Fitted exponent of cost against '
                  'neurons: ' + ', '.join(f'{k} {v:.2f}'
                                          for k, v in results['fit_exponent'].items()) + '. '
-                 f"Memory bandwidth (a 64 MB numpy copy, read + write): "
+                 'Memory bandwidth (a 64 MB numpy copy, read + write): '
                  f"{results['copy_bandwidth_gb_s']:.1f} GB/s.")
     lines.append('')
     lines.append('![cost of one full update against neurons](figures/bench_kernel.png)')
@@ -337,6 +341,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     out = {'grids': {}, 'scenarios': {}, 'nav2_maps': {}, 'controller_us_per_command': {}}
     docs = pathlib.Path(args.docs)
+    if not args.kernels_only:  # first in the file: the table of the targets, filled in below
+        write_section(docs / 'benchmarks.md', 'headline', '## Headline\n\n(being measured)\n')
     kernels = bench_kernels()
     out['kernels'] = kernels
     kernel_plot(kernels, docs / 'figures' / 'bench_kernel.png')
@@ -357,15 +363,20 @@ def main(argv=None):
         print(f'{name:>18}: {figures["updates"]} updates, mean {figures["mean_ms_per_update"]:.2f}'
               f' ms/update (full {figures["full_update_ms"]:.2f} ms), run '
               f'{figures["wall_time_s"]:.2f} s', flush=True)
-    maps = pathlib.Path(args.maps) if args.maps else share_path('config/maps/nav2')
-    if not args.quick and maps.is_dir():
-        for name in NAV2_MAPS:
-            figures = bench_nav2_map(maps / f'{name}.yaml')
-            out['nav2_maps'][name] = figures
-            print(f'{name:>18}: {figures["neurons"]} neurons, plan in {figures["plan_s"]} s '
-                  f'({figures["updates_to_plan"]} updates, mean {figures["mean_ms_per_update"]}'
-                  f' ms, full {figures["full_update_ms"]} ms), {figures["hops"]} hops, '
-                  f'{figures["path_m"]} m, reached goal {figures["reached_goal"]}', flush=True)
+    from neurodyn_nav.cli import bench_realtime as realtime  # issue 10: cold start, reaction
+    out['cold_start'] = realtime.core_cold_start()
+    out['topics'] = realtime.over_topics()
+    write_section(docs / 'benchmarks.md', 'cold start',
+                  realtime.cold_start_section(out['cold_start'], out['topics']))
+    write_section(docs / 'benchmarks.md', 'reaction over topics',
+                  realtime.reaction_section(out['topics']))
+    print(f'cold start over topics {out["topics"]["cold_start_s"]} s; reaction median '
+          f'{out["topics"]["reaction_median_ms"]} ms, worst {out["topics"]["reaction_worst_ms"]}'
+          ' ms', flush=True)
+    if not args.quick:
+        out['nav2_maps'] = realtime.bench_nav2(names=NAV2_MAPS)
+        write_section(docs / 'benchmarks.md', 'nav2 maps', realtime.nav2_section(out['nav2_maps']))
+    write_section(docs / 'benchmarks.md', 'headline', realtime.headline_section(out))
     for kind in ('neural', 'conventional'):
         out['controller_us_per_command'][kind] = round(bench_controller(kind), 1)
         print(f'{kind:>18} controller: {out["controller_us_per_command"][kind]} us per command')

@@ -59,7 +59,7 @@ class FieldParams:
     skip_tol: float = 1e-12     # a change of ln(activity) below this does not wake neighbours
     corner_safe: bool = True    # False: the paper's lattice (no check between lattice points)
     reverse_penalty: float = 20.0  # backward weights w/penalty, ascent rho = 1/penalty (1: paper)
-    kernel: str = 'logsumexp'   # log domain: auto | numba | numpy | logsumexp (decision 19)
+    kernel: str = 'auto'        # log domain: auto | numba | numpy | logsumexp (decision 19)
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
@@ -134,8 +134,8 @@ class NeuralField:
             self._positive = np.full(padded, -np.inf)  # ln(x) where x > 0, else -inf
             self._negative = np.zeros(self.shape, dtype=bool)  # sign of x (True: x < 0)
         elif self._repr == 'ext':
-            self._state = np.zeros(padded)  # mantissa m, 0.5 <= |m| < 1 or 0
-            self._exponent = np.full(padded, ext_kernel.ZERO_EXP, dtype=np.int32)  # e
+            self._state = np.zeros(padded)  # mantissa m, 1 <= |m| < 2**64, or 0
+            self._exponent = np.full(padded, ext_kernel.ZERO_EXP, dtype=np.int32)  # e, 64 k
             if p.kernel in ('auto', 'numba'):
                 ext_kernel.start_compile()  # in the background: the numpy twin runs meanwhile
         else:
@@ -386,6 +386,36 @@ class NeuralField:
         self.last_delta = float(delta.max()) if delta.size else 0.0
         self.last_new_positive = int(np.count_nonzero((new > 0) & ~(old > 0)))
         old[...] = new
+
+    def set_log_activity(self, log_x):
+        """
+        Set every neuron's activity to ``exp(log_x)`` (float ``[k, iy, ix]``; -inf: zero).
+
+        For benchmarks and tests: a landscape far beyond float64's range can be given (the plain
+        form underflows it to 0). Every neuron is marked for recomputation.
+        """
+        log_x = np.asarray(log_x, dtype=float)
+        if log_x.shape != self.shape:
+            raise ValueError(f'log activity has shape {log_x.shape}, expected {self.shape}')
+        p, g = self._pad, self.geometry
+        inner = (slice(None), slice(p, p + g.ny), slice(p, p + g.nx))
+        if self._repr == 'ext':
+            finite = np.isfinite(log_x)
+            log2 = np.where(finite, log_x, 0.0) / math.log(2.0)
+            block = 64 * np.floor(log2 / 64)
+            mantissa = np.exp2(log2 - block)
+            block = np.where(mantissa >= 2.0 ** 64, block + 64, block)  # rounding at the edge
+            mantissa = np.exp2(log2 - block)
+            self._state[inner] = np.where(finite, np.clip(mantissa, 1.0, 2.0 ** 64 * (1 - 1e-16)),
+                                          0.0)
+            self._exponent[inner] = np.where(finite, block, ext_kernel.ZERO_EXP)
+        elif self._repr == 'logsumexp':
+            self._state[inner] = log_x
+            self._positive[inner] = log_x
+            self._negative[...] = False
+        else:
+            self._state[inner] = np.exp(log_x)
+        self.touch()
 
     def touch(self):
         """Mark every neuron for recomputation: the next update costs a full sweep."""

@@ -1,18 +1,20 @@
 """
 The field's update in the extended-exponent representation: a numba kernel and a numpy twin.
 
-Each neuron stores ``x = m * 2**e``: a float64 mantissa ``m`` (``frexp`` normalised,
-``0.5 <= |m| < 1``, or 0) and an int32 exponent ``e`` (:data:`ZERO_EXP` where ``x = 0``). One
+Each neuron stores ``x = m * 2**e``: a float64 mantissa ``m`` (``1 <= |m| < 2**64``, or 0) and
+an int32 exponent ``e``, a multiple of 64 (:data:`ZERO_EXP` where ``x = 0``): one block of 64
+binary orders of magnitude, about 19 hops of the paper's field. One
 update of eqn (6) (exponential Euler, docs/planner.md decision 4) is, per neuron ``i``,
 
     x_i <- a x_i + g (sum_j w_ij [x_j]^+ + I_i)
 
 computed exactly as the plain float64 form computes it (the same terms, added in the same order),
-but with every term first scaled by ``2**-R``, ``R`` the largest exponent among the neuron's
-terms. Scaling by a power of two is exact, so the result equals the plain form's bit for bit
+but with every term first scaled by a power of two (relative to the neuron's own block, where
+the neighbours are in the same or the next block, else relative to the largest block among the
+terms). Scaling by a power of two is exact, so the result equals the plain form's bit for bit
 wherever float64 suffices, and it cannot underflow: far from the target only the exponents grow
-negative. The result is renormalised with ``frexp`` (no ``exp``/``log`` per term, unlike the
-log-sum-exp form).
+negative. No ``exp``/``log`` per term, unlike the log-sum-exp form; the common case is a plain
+stencil with a factor 1 or ``2**+-64`` per term.
 
 :func:`update` runs the numba kernel when it is compiled and the numpy twin otherwise; both do the
 same floating-point operations in the same order and give identical results (tested). numba is
@@ -68,7 +70,7 @@ def _compile():
     global _numba_kernel, _numba_error
     try:
         import numba
-        kernel = numba.njit(cache=True, nogil=True)(_kernel_python)
+        kernel = numba.njit(cache=True, nogil=True, error_model='numpy')(_kernel_python)
         spec = _dummy_spec()
         m = np.zeros((4, 3, 3))
         e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
@@ -87,81 +89,143 @@ def _dummy_spec():
             -2, 0, 0, 0.5, 0.05, 100.0, 0.0, 1.0, 1.0, np.zeros(2), np.zeros(6, dtype=np.int64))
 
 
+TWO64 = math.ldexp(1.0, 64)
+INV64 = math.ldexp(1.0, -64)
+
+
 def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
                    obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
                    counts):
     """
     One Jacobi update of cells ``[y0:y1, x0:x1]`` (all headings), in place; numba compiles it.
 
-    ``ratios`` gets (largest, smallest) ``x_new / x_old`` over neurons positive before and after;
-    ``counts`` gets (new positives, moved, my0, my1, mx0, mx1), the box of the neurons that moved.
+    Row by row, motion by motion (contiguous rows, as a plain stencil): every term is scaled
+    relative to the neuron's own exponent block, which is exact when each neighbour's block is
+    the same or one block away (a factor 1 or ``2**+-64``). Other neurons (a new activity front,
+    zero activity, an input far from the neuron's block, a result outside the next blocks) are
+    recomputed by the general rule of :func:`_numpy_update`. ``ratios`` gets (largest, smallest)
+    ``x_new / x_old`` over neurons positive before and after; ``counts`` gets (new positives,
+    moved, my0, my1, mx0, mx1), the box of the neurons that moved.
     """
     n_theta = m.shape[0]
     h, w = y1 - y0, x1 - x0
     out_m = np.empty((n_theta, h, w))
     out_e = np.empty((n_theta, h, w), dtype=np.int32)
+    lateral = np.empty(w)
+    slow = np.empty(w, dtype=np.bool_)
     rmax, rmin = -1.0, math.inf
     new_positive, moved = 0, 0
     my0, my1, mx0, mx1 = y1, y0, x1, x0
-    e_exp = math.frexp(E)[1]
+    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
     for k in range(n_theta):
         ns = nslots[k]
         targeted = target_k == -1 or target_k == k
         for iy in range(y0, y1):
-            for ix in range(x0, x1):
-                py, px = iy + pad, ix + pad
+            py = iy + pad
+            for c in range(w):
+                lateral[c] = 0.0
+                slow[c] = m[k, py, x0 + c + pad] == 0.0
+            for s in range(ns):
+                k2, dx, dy, oi, weight = k2s[k, s], dxs[k, s], dys[k, s], ois[k, s], ws[k, s]
+                for c in range(w):
+                    px = x0 + c + pad
+                    mj = m[k2, py + dy, px + dx]
+                    d = e[k2, py + dy, px + dx] - e[k, py, px]
+                    f = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
+                    if mj > 0.0 and (not use_free or free[oi, iy, x0 + c]):
+                        lateral[c] += (weight * mj) * f
+                        if f == 0.0:
+                            slow[c] = True
+            # the common case, branch-free over the row: factor 1 or 2**+-64 per term
+            for c in range(w):
+                ix = x0 + c
+                px = ix + pad
+                mi, ei = m[k, py, px], e[k, py, px]
+                d = e_block - ei
+                fe_in = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
+                is_target = targeted and iy == ty and ix == tx
+                is_obstacle = obstacles[iy, ix]
+                total = lateral[c]
+                total = total + E * fe_in if is_target else total
+                total = total - E * fe_in if is_obstacle else total
+                value = decay * mi + gain * total if decay > 0.0 else gain * total
+                size = abs(value)
+                up = INV64 <= size < 1.0
+                down = TWO64 <= size < TWO64 * TWO64
+                nm = value * TWO64 if up else (value * INV64 if down else value)
+                ne = ei - 64 if up else (ei + 64 if down else ei)
+                out_m[k, iy - y0, c] = nm
+                out_e[k, iy - y0, c] = ne
+                slow[c] = slow[c] or ((is_target or is_obstacle) and fe_in == 0.0) or not (
+                    up or down or 1.0 <= size < TWO64)
+            for c in range(w):
+                if not slow[c]:
+                    continue
+                ix = x0 + c
+                px = ix + pad
+                mi, ei = m[k, py, px], e[k, py, px]
+                is_target = targeted and iy == ty and ix == tx
+                is_obstacle = obstacles[iy, ix]
+                nm, ne = 0.0, ZERO_EXP
+                # the general rule: reference = the largest block among the terms
                 ref = ZERO_EXP
+                if decay > 0.0 and mi != 0.0:
+                    ref = ei
+                if (is_target or is_obstacle) and e_block > ref:
+                    ref = e_block
                 for s in range(ns):
                     if use_free and not free[ois[k, s], iy, ix]:
                         continue
-                    mj = m[k2s[k, s], py + dys[k, s], px + dxs[k, s]]
-                    if mj > 0.0:
-                        ej = e[k2s[k, s], py + dys[k, s], px + dxs[k, s]]
-                        if ej > ref:
-                            ref = ej
-                mi, ei = m[k, py, px], e[k, py, px]
-                if decay > 0.0 and mi != 0.0 and ei > ref:
-                    ref = ei
-                is_target = targeted and iy == ty and ix == tx
-                is_obstacle = obstacles[iy, ix]
-                if (is_target or is_obstacle) and e_exp > ref:
-                    ref = e_exp
-                nm, ne = 0.0, ZERO_EXP
+                    jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
+                    if m[jk, jy, jx] > 0.0 and e[jk, jy, jx] > ref:
+                        ref = e[jk, jy, jx]
                 if ref != ZERO_EXP:
-                    lateral = 0.0
+                    total = 0.0
                     for s in range(ns):
                         if use_free and not free[ois[k, s], iy, ix]:
                             continue
-                        mj = m[k2s[k, s], py + dys[k, s], px + dxs[k, s]]
-                        if mj > 0.0:
-                            ej = e[k2s[k, s], py + dys[k, s], px + dxs[k, s]]
-                            lateral += math.ldexp(ws[k, s] * mj, ej - ref)
+                        jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
+                        if m[jk, jy, jx] > 0.0:
+                            total += math.ldexp(ws[k, s] * m[jk, jy, jx], e[jk, jy, jx] - ref)
                     if is_target:
-                        lateral += math.ldexp(E, -ref)
+                        total += math.ldexp(E, e_block - ref)
                     if is_obstacle:
-                        lateral -= math.ldexp(E, -ref)
+                        total -= math.ldexp(E, e_block - ref)
                     if decay > 0.0:
-                        value = decay * math.ldexp(mi, ei - ref) + gain * lateral
+                        value = decay * math.ldexp(mi, ei - ref) + gain * total
                     else:
-                        value = gain * lateral
-                    nm, fe = math.frexp(value)
-                    ne = ZERO_EXP if nm == 0.0 else fe + ref
-                out_m[k, iy - y0, ix - x0] = nm
-                out_e[k, iy - y0, ix - x0] = ne
-                if nm == mi and ne == ei:
-                    continue
-                if nm > 0.0 and not mi > 0.0:
-                    new_positive += 1
+                        value = gain * total
+                    if value != 0.0:
+                        nm, fe = math.frexp(value)
+                        b = 64 * ((fe - 1) // 64)
+                        nm, ne = math.ldexp(value, -b), ref + b
+                out_m[k, iy - y0, c] = nm
+                out_e[k, iy - y0, c] = ne
+            # bookkeeping, branch-free reductions over the row
+            row_moved = False
+            for c in range(w):
+                ix = x0 + c
+                px = ix + pad
+                mi, ei = m[k, py, px], e[k, py, px]
+                nm, ne = out_m[k, iy - y0, c], out_e[k, iy - y0, c]
+                differ = nm != mi or ne != ei
+                new_positive += 1 if differ and nm > 0.0 and not mi > 0.0 else 0
                 same_sign = (nm > 0.0 and mi > 0.0) or (nm < 0.0 and mi < 0.0)
-                ratio = math.ldexp(nm / mi, ne - ei) if same_sign else 0.0
-                if nm > 0.0 and mi > 0.0:
-                    rmax = max(rmax, ratio)
-                    rmin = min(rmin, ratio)
-                if skip_tol > 0.0 and same_sign and lo <= ratio <= hi:
-                    continue
-                moved += 1
+                d = ne - ei
+                q = nm / mi if same_sign else 0.0
+                ratio = q if d == 0 else (q * TWO64 if d == 64 else (
+                    q * INV64 if d == -64 else math.ldexp(q, d)))
+                both = differ and nm > 0.0 and mi > 0.0
+                rmax = max(rmax, ratio if both else -1.0)
+                rmin = min(rmin, ratio if both else math.inf)
+                quiet = skip_tol > 0.0 and same_sign and lo <= ratio <= hi
+                hit = differ and not quiet
+                moved += 1 if hit else 0
+                mx0 = min(mx0, ix if hit else x1)
+                mx1 = max(mx1, ix + 1 if hit else x0)
+                row_moved = row_moved or hit
+            if row_moved:
                 my0, my1 = min(my0, iy), max(my1, iy + 1)
-                mx0, mx1 = min(mx0, ix), max(mx1, ix + 1)
     for k in range(n_theta):
         for iy in range(h):
             for ix in range(w):
@@ -175,9 +239,15 @@ def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fr
 def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
                   obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
                   counts):
-    """Run the numpy twin of the kernel: whole planes at a time, the same operations in order."""
+    """
+    Run the numpy twin of the kernel: the general rule for every neuron, whole planes at once.
+
+    Each neuron's terms are scaled relative to the largest exponent block among them; the sum
+    is the plain form's sum times a power of two, so it equals the kernel's result (which
+    scales relative to the neuron's own block where that is exact) in every bit.
+    """
     n_theta = m.shape[0]
-    e_exp = math.frexp(E)[1]
+    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
     region = (slice(pad + y0, pad + y1), slice(pad + x0, pad + x1))
     obst = obstacles[y0:y1, x0:x1]
     any_obstacle = bool(obst.any())
@@ -186,7 +256,7 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
     new_positive, moved_any = 0, np.zeros((y1 - y0, x1 - x0), dtype=bool)
     for k in range(n_theta):
         terms = []
-        ref = np.full((y1 - y0, x1 - x0), ZERO_EXP, dtype=np.int32)
+        ref = np.full((y1 - y0, x1 - x0), ZERO_EXP, dtype=np.int64)
         for s in range(nslots[k]):
             k2, dx, dy = k2s[k, s], dxs[k, s], dys[k, s]
             mj = m[k2, pad + y0 + dy:pad + y1 + dy, pad + x0 + dx:pad + x1 + dx]
@@ -194,37 +264,40 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
             ok = mj > 0.0
             if use_free:
                 ok &= free[ois[k, s], y0:y1, x0:x1]
-            ej = np.where(ok, ej, ZERO_EXP).astype(np.int32)
+            ej = np.where(ok, ej, ZERO_EXP).astype(np.int64)
             np.maximum(ref, ej, out=ref)
             terms.append((ws[k, s], np.where(ok, mj, 0.0), ej))
-        mi, ei = m[k][region], e[k][region]
+        mi, ei = m[k][region], e[k][region].astype(np.int64)
         if decay > 0.0:
-            np.maximum(ref, np.where(mi != 0.0, ei, ZERO_EXP).astype(np.int32), out=ref)
+            np.maximum(ref, np.where(mi != 0.0, ei, ZERO_EXP), out=ref)
         target = np.zeros_like(obst)
         if target_k in (-1, k) and y0 <= ty < y1 and x0 <= tx < x1:
             target[ty - y0, tx - x0] = True
         inputs = target | obst
-        ref[inputs] = np.maximum(ref[inputs], e_exp)
+        ref[inputs] = np.maximum(ref[inputs], e_block)
         empty = ref == ZERO_EXP
-        lateral = np.zeros(ref.shape)
+        total = np.zeros(ref.shape)
         for weight, mj, ej in terms:
-            lateral += np.ldexp(weight * mj, ej - ref)
+            total += np.ldexp(weight * mj, ej - ref)
         if target.any():
-            lateral[target] += np.ldexp(E, -ref[target])
+            total[target] += np.ldexp(E, e_block - ref[target])
         if any_obstacle:
-            lateral[obst] -= np.ldexp(E, -ref[obst])
+            total[obst] -= np.ldexp(E, e_block - ref[obst])
         if decay > 0.0:
-            value = decay * np.ldexp(mi, ei - ref) + gain * lateral
+            value = decay * np.ldexp(mi, ei - ref) + gain * total
         else:
-            value = gain * lateral
+            value = gain * total
         value[empty] = 0.0
-        nm, fe = np.frexp(value)
-        ne = np.where(nm == 0.0, ZERO_EXP, fe + ref).astype(np.int32)
+        _, fe = np.frexp(value)
+        block = 64 * ((fe.astype(np.int64) - 1) // 64)
+        nm = np.where(value != 0.0, np.ldexp(value, -block), 0.0)
+        ne = np.where(value != 0.0, ref + block, ZERO_EXP).astype(np.int32)
         differ = (nm != mi) | (ne != ei)
         new_positive += int(np.count_nonzero(differ & (nm > 0.0) & ~(mi > 0.0)))
         same_sign = differ & (((nm > 0.0) & (mi > 0.0)) | ((nm < 0.0) & (mi < 0.0)))
         with np.errstate(over='ignore', divide='ignore', invalid='ignore'):
-            ratio = np.ldexp(nm[same_sign] / mi[same_sign], ne[same_sign] - ei[same_sign])
+            ratio = np.ldexp(nm[same_sign] / mi[same_sign],
+                             ne[same_sign].astype(np.int64) - ei[same_sign])
         positive = (nm[same_sign] > 0.0)
         if positive.any():
             rmax = max(rmax, float(ratio[positive].max()))

@@ -1,0 +1,107 @@
+"""The update kernels: extended exponent (numba and numpy twins), log-sum-exp, plain."""
+
+import math
+
+from neurodyn_nav.core import kernel
+from neurodyn_nav.core.field import FieldParams, NeuralField
+from neurodyn_nav.core.world import GridGeometry
+import numpy as np
+import pytest
+
+needs_numba = pytest.mark.skipif(not kernel.numba_available(), reason='numba not installed')
+
+
+def _fields(geometry, walls, kernels, **kwargs):
+    fields = {name: NeuralField(geometry, FieldParams(kernel=name, **kwargs), obstacles=walls)
+              for name in kernels}
+    fields['plain'] = NeuralField(geometry, FieldParams(log_domain=False, **kwargs),
+                                  obstacles=walls)
+    return fields
+
+
+@pytest.mark.parametrize('dt', [0.05, 1.0])
+def test_kernels_agree_while_the_world_changes(dt):
+    kernels = ['numpy', 'logsumexp'] + (['numba'] if kernel.numba_available() else [])
+    geometry = GridGeometry(30, 20, 1.0, 0.0, 0.0)
+    walls = np.zeros((20, 30), dtype=bool)
+    walls[5:15, 12] = True
+    walls[3, 3] = walls[4, 4] = True  # two cells touching at a corner
+    fields = _fields(geometry, walls, kernels, dt=dt, skip_tol=0.0)  # no skipping: bitwise
+    for field in fields.values():
+        field.set_target(25.0, 10.0, 0.0)
+    for step in range(80):
+        if step == 40:  # the world changes: the target moves, the wall goes
+            for field in fields.values():
+                field.set_target(2.0, 2.0)
+                field.set_obstacles(np.zeros((20, 30), dtype=bool))
+        for field in fields.values():
+            field.update()
+        plain = fields['plain'].activity()
+        ext = fields['numpy'].activity()
+        # the extended exponent computes what the plain form computes, scaled by powers of two
+        assert np.array_equal(ext, plain)
+        if 'numba' in fields:  # the numba kernel and its numpy twin: identical in every bit
+            assert np.array_equal(fields['numba']._state, fields['numpy']._state)
+            assert np.array_equal(fields['numba']._exponent, fields['numpy']._exponent)
+            assert fields['numba'].last_delta == fields['numpy'].last_delta
+            assert fields['numba']._dirty == fields['numpy']._dirty
+        log = fields['logsumexp'].activity()
+        both = plain != 0
+        np.testing.assert_allclose(ext[both], log[both], rtol=1e-9)
+        assert fields['numpy'].settled == fields['logsumexp'].settled
+
+
+@pytest.mark.parametrize('name', ['numpy', pytest.param('numba', marks=needs_numba)])
+def test_extended_exponent_never_underflows_on_a_700_hop_corridor(name):
+    geometry = GridGeometry(702, 3, 1.0, 0.0, 0.0)
+    walls = np.ones((3, 702), dtype=bool)
+    walls[1, 1:701] = False
+    field = NeuralField(geometry, FieldParams(kernel=name), obstacles=walls)
+    log = NeuralField(geometry, FieldParams(kernel='logsumexp'), obstacles=walls)
+    for f in (field, log):
+        f.set_target(700.5, 1.5, 0.0)
+        f.update(720)
+    a, b = field.log_activity(), log.log_activity()
+    assert np.array_equal(np.isfinite(a), np.isfinite(b))
+    assert a[0, 1, 2] < -1000  # far below ln(smallest float64 subnormal), -745
+    finite = np.isfinite(a)
+    assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9 * np.abs(b[finite]) + 1e-9)
+    assert field.next_location((0, 1, 2)) == (0, 1, 3)
+
+
+@pytest.mark.parametrize('name', ['numpy', 'logsumexp', pytest.param('numba', marks=needs_numba)])
+def test_work_skipping_is_exact_with_skip_tol_0(name):
+    geometry = GridGeometry(40, 30, 1.0, 0.0, 0.0)
+    walls = np.zeros((30, 40), dtype=bool)
+    walls[10:20, 15:17] = True
+    skipping = NeuralField(geometry, FieldParams(kernel=name, skip_tol=0.0), obstacles=walls)
+    full = NeuralField(geometry, FieldParams(kernel=name, skip_tol=0.0), obstacles=walls)
+    for field in (skipping, full):
+        field.set_target(35.0, 15.0)
+    for step in range(150):
+        if step == 60:
+            for field in (skipping, full):
+                field.set_obstacles(np.zeros((30, 40), dtype=bool))
+        full.touch()  # every neuron recomputed every update
+        full.update()
+        skipping.update()
+        assert np.array_equal(skipping.log_activity(), full.log_activity()), step
+    assert skipping.settled
+
+
+def test_kernel_parameter_is_validated():
+    with pytest.raises(ValueError, match='kernel'):
+        FieldParams(kernel='fortran').validate()
+    if not kernel.numba_available():
+        with pytest.raises(ValueError, match='numba'):
+            FieldParams(kernel='numba').validate()
+
+
+def test_set_log_activity_far_beyond_float64():
+    geometry = GridGeometry(6, 4, 1.0, 0.0, 0.0)
+    log_x = np.full((24, 4, 6), -3000.0)
+    log_x[0, 1, 1] = math.log(5.0)
+    for name in ('numpy', 'logsumexp'):
+        field = NeuralField(geometry, FieldParams(kernel=name))
+        field.set_log_activity(log_x)
+        np.testing.assert_allclose(field.log_activity(), log_x, rtol=1e-12)
