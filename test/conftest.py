@@ -32,3 +32,24 @@ def _claim_domain_id():
 if 'NEURODYN_NAV_DOMAIN_CLAIMED' not in os.environ:
     os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
     os.environ['NEURODYN_NAV_DOMAIN_CLAIMED'] = '1'
+
+
+# Long tests (docs/robustness.md, parts 3 and 4: faults, load): marked `long`, collected only
+# with NEURODYN_NAV_LONG=1 (`make faults`); otherwise deselected at collection, so that
+# `make test` / `colcon test` never run them.
+LONG = 'NEURODYN_NAV_LONG'
+
+
+def pytest_configure(config):
+    """Declare the ``long`` marker."""
+    config.addinivalue_line('markers', f'long: a long fault or load test (run with {LONG}=1)')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect the tests marked ``long`` unless NEURODYN_NAV_LONG=1."""
+    if os.environ.get(LONG) == '1':
+        return
+    deselected = [item for item in items if item.get_closest_marker('long') is not None]
+    if deselected:
+        items[:] = [item for item in items if item.get_closest_marker('long') is None]
+        config.hook.pytest_deselected(items=deselected)

@@ -16,6 +16,7 @@ _COMMANDS = {
     'figures': ('neurodyn_nav.cli.figures', 'write the documentation figures'),
     'bag-report': ('neurodyn_nav.bag.report', 'summarise and plot a rosbag2 bag (no rclpy)'),
     'reproduce': ('neurodyn_nav.cli.reproduce', 'run a recorded bag again, compare the two runs'),
+    'soak': ('neurodyn_nav.cli.soak', 'many recorded scenario runs through the ROS system'),
 }
 
 
