@@ -62,7 +62,7 @@ def _spec():
 
 @pytest.fixture
 def ros():
-    """Give each test a fresh ROS context and probe; the map and an empty obstacles layer latched."""
+    """Give each test a fresh ROS context and probe (the map, empty obstacles latched)."""
     rclpy.init()
     probe = Probe('fault_probe')
     geometry = load_map(MAPS / 'open_50x30.yaml').geometry
