@@ -188,6 +188,6 @@ def test_the_file_holds_the_core_defaults():
     planner = spec['neural_field_planner']
     assert params.run_options.robot_radius == planner['robot_radius']
     for name in RUNNER_FROM_PLANNER:  # the runner's own defaults agree with the file
-        if name != 'robot_radius':  # None in RunOptions: "the file's"
+        if name not in ('robot_radius', 'planning_resolution'):  # None in RunOptions: the file's
             assert getattr(RunOptions(), name) == planner[name], name
             assert getattr(params.run_options, name) == planner[name], name

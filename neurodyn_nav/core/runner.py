@@ -21,7 +21,7 @@ import time
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
-from neurodyn_nav.core.planner import car_planning_resolution, Planner
+from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.robot import CarParams, CarState, step
 from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
 from neurodyn_nav.core.world import load_map
@@ -46,9 +46,9 @@ class RunOptions:
     #                              the parameter file's neural_field_planner.robot_radius, else 0)
     required_movement_radius: float = loop.ProgressParams.required_movement_radius  # [m]
     movement_time_allowance: float = loop.ProgressParams.movement_time_allowance  # [s]
-    planning_resolution: float = 0.0  # [m] the field's cell (0: the map's own, the paper;
-    #                                   None: from the car, docs/planner.md decision 22; the
-    #                                   packaged file's 1.0 is its car's)
+    planning_resolution: float = None  # [m] the field's cell (0: the map's own, the paper;
+    #                                    None: closed loop the parameter file's, 1.0 = its car's
+    #                                    (docs/planner.md, decision 22), else 0)
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -166,9 +166,10 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
     wall_start = time.perf_counter()
     tolerance = options.goal_tolerance if options.tracking != 'none' else 0.0
     resolution = options.planning_resolution
-    if resolution is None:
-        resolution = car_planning_resolution(car_params or CarParams(), scenario.headings,
-                                             step_cells=(field_params or FieldParams()).step_cells)
+    if resolution is None:  # as clearance(): the lattice run is the paper's, the loop the file's
+        from neurodyn_nav.core.config import packaged_params
+        resolution = 0.0 if options.tracking == 'none' else \
+            packaged_params().run_options.planning_resolution
     sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance,
                      robot_radius=clearance(scenario, options), planning_resolution=resolution)
     if options.tracking == 'none':
