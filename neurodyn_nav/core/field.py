@@ -37,6 +37,9 @@ import numpy as np
 #: Values of ``FieldParams.kernel``: the extended-exponent kernels and the log-sum-exp reference.
 KERNELS = ('auto', 'numba', 'numpy', 'logsumexp')
 
+if ext_kernel.numba_available():  # compile (or load from numba's cache) in the background now,
+    ext_kernel.start_compile()    # so that it is ready before the first map (decision 19)
+
 
 class GoalError(ValueError):
     """A target that cannot be used (off the map, inside an obstacle, malformed)."""
