@@ -79,6 +79,7 @@ tracking_controller:
     odom_timeout: 0.5         # [s] older odometry: zero Twist
     plan_timeout: 1.0         # [s] older plan: zero Twist
     stop_hold: 1.0            # [s] zero Twist repeated this long after a stop, then silence
+    publish_stamped: false    # cmd_vel as TwistStamped (Jazzy's ros2_controllers; read-only)
 
 robot_simulator:
   ros__parameters:

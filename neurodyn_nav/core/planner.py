@@ -25,13 +25,17 @@ WAITING_FOR_ACTIVITY = 'waiting for activity'
 PLANNING = 'planning'
 REACHED = 'reached'
 UNREACHABLE = 'unreachable'
+COLLIDED = 'collided'
+CANCELLED = 'cancelled'
 #: Every state a :class:`PlanStatus` can be in (the status message of ``planner_status``).
 STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL, WAITING_FOR_POSE, WAITING_FOR_ACTIVITY, PLANNING,
-          REACHED, UNREACHABLE)
+          REACHED, UNREACHABLE, COLLIDED, CANCELLED)
 #: States in which the planner has no goal (a scenario driver sends it again).
 NO_GOAL_STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL)
 #: The reason of an UNREACHABLE status while the obstacle layer covers the goal.
 GOAL_BLOCKED = 'the obstacles cover the goal'
+#: The reason of an UNREACHABLE status while the robot stands in an (inflated) obstacle cell.
+ROBOT_IN_OBSTACLE = 'the robot is inside an obstacle (or within robot_radius of one)'
 #: Largest field (cells x headings) a map may give: about 20 bytes a neuron while it plans, so
 #: about 1 GiB (docs/robustness.md); a larger map is refused with a MapError.
 MAX_NEURONS = 50_000_000
@@ -123,6 +127,9 @@ class Planner:
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
         self.cusp_reach = 0.25
+        #: (state, reason) that holds the robot until a new goal (docs/ros.md, goals): REACHED
+        #: (a reached goal is done), COLLIDED (also released by :meth:`placed`) or CANCELLED
+        self.halt = None
 
     # ----------------------------------------------------------------------------- inputs
     def set_map(self, occupancy_map):
@@ -216,6 +223,24 @@ class Planner:
         self.field.set_target(x, y, yaw)
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
         self.goal_blocked = False
+        self.halt = None
+
+    def cancel_goal(self):
+        """Drop the goal: status CANCELLED, the robot stops, until a new goal comes."""
+        if self.field is not None:
+            self.field.clear_target()
+        self.goal = None
+        self.goal_blocked = False
+        self.halt = (CANCELLED, 'the goal was cancelled: the robot stops until a new goal')
+
+    def collided(self, reason='the robot entered an obstacle cell'):
+        """Stop for a collision: status COLLIDED until the robot is placed anew or a new goal."""
+        self.halt = (COLLIDED, f'{reason}: nothing drives until a new initial pose or goal')
+
+    def placed(self):
+        """Take a new placement (an initial pose): a collision is over, a done goal stays done."""
+        if self.halt is not None and self.halt[0] == COLLIDED:
+            self.halt = None
 
     def set_pose(self, x, y, yaw):
         """Set the robot's present location to the neuron nearest to (x, y, yaw) [m, rad]."""
@@ -333,6 +358,25 @@ class Planner:
             directions.add(MOTION_NAMES[slot].split('-')[0])
         return len(directions) > 1
 
+    def _arrive(self, present, stats):
+        """
+        Return REACHED at the target (or settled short of it), or a plan for the last metres.
+
+        With ``goal_tolerance`` > 0 and a tracked pose, "reached" means the pose is within both
+        tolerances (issue 13: the lattice target alone once said reached 0.945 m from the goal
+        and 45 degrees off); until it is, the plan is the straight segment from the robot to the
+        goal point at the goal's heading (or the robot's, for any heading), which the controller
+        drives forward or in reverse. Without a tolerance the lattice rule stands (the paper).
+        """
+        if self.goal_tolerance <= 0.0 or self._pose is None:
+            self.halt = (REACHED, '')  # a reached goal is done
+            return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
+        x, y, yaw = self._pose
+        gx, gy, gyaw = self.goal
+        heading = yaw if gyaw is None else gyaw
+        plan = ((x, y, heading), (gx, gy, heading))
+        return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
+
     # ----------------------------------------------------------------------------- cycle
     def spreading(self):
         """
@@ -374,6 +418,12 @@ class Planner:
         """
         if self.field is None:
             return PlanStatus(WAITING_FOR_MAP)
+        if self.halt is not None:  # done, collided or cancelled: no updates, no plan
+            present = None if self.present is None else self.field.pose_of(self.present)
+            state, reason = self.halt
+            return PlanStatus(state, command=present if state == REACHED else None,
+                              plan=(present,) if present is not None else (), present=present,
+                              reason=reason)
         if self.goal is None:
             return PlanStatus(WAITING_FOR_GOAL)
         began = time.perf_counter()
@@ -388,14 +438,19 @@ class Planner:
         if self.goal_blocked:
             return PlanStatus(UNREACHABLE, present=present, plan=(present,), reason=GOAL_BLOCKED,
                               **stats)
-        if self.field.at_target(self.present) or self.pose_at_goal():
+        if self.pose_at_goal():
+            self.halt = (REACHED, '')  # a reached goal is done
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
+        if self.field.at_target(self.present):
+            return self._arrive(present, stats)
         if self.field.unreachable_from(self.present):
-            return PlanStatus(UNREACHABLE, present=present, plan=(present,), **stats)
+            inside = not self._free_cell(self.planning_mask(), present[0], present[1])
+            return PlanStatus(UNREACHABLE, present=present, plan=(present,),
+                              reason=ROBOT_IN_OBSTACLE if inside else '', **stats)
         neurons = self.field.rollout(self.present, self.horizon)
         if len(neurons) < 2:
             return PlanStatus(WAITING_FOR_ACTIVITY, present=present, plan=(present,), **stats)
         if self._settles_short(neurons):
-            return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
+            return self._arrive(present, stats)
         plan = tuple(self.field.pose_of(n) for n in neurons)
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)

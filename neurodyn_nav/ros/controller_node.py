@@ -20,7 +20,7 @@ the plan is reached, and when the node shuts down.
 import math
 import time
 
-from geometry_msgs.msg import Twist, Vector3Stamped
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from neurodyn_nav.core import robot
 from neurodyn_nav.core.robot import CarParams, CarState
@@ -111,6 +111,9 @@ class ControllerNode(Node):
             'then the controller is silent until it drives again, so that a twist mux or teleop '
             'can take over [s]', low=0.0, high=BIG, read_only=False,
             on_change=lambda v: setattr(self, '_stop_hold', v))
+        self._stamped = params.declare(
+            'publish_stamped', False, 'cmd_vel as geometry_msgs/TwistStamped (the default of '
+            "Jazzy's ros2_controllers; the simulator takes Twist only) instead of Twist")
         try:
             self._car = CarParams(**car)
             self._controller = TrackingController(TrackingParams(**tracking), self._car)
@@ -123,7 +126,8 @@ class ControllerNode(Node):
         self._plan_time = -math.inf
         self._stopped = True
         self._stopped_at = time.monotonic()  # [s] monotonic time of the last stop
-        self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', RELIABLE)
+        self._cmd_pub = self.create_publisher(TwistStamped if self._stamped else Twist,
+                                              'cmd_vel', RELIABLE)
         self._steer_pub = self.create_publisher(Vector3Stamped, 'steering_rate', RELIABLE)
         self._error_pub = self.create_publisher(Vector3Stamped, 'tracking_error', RELIABLE)
         self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
@@ -174,10 +178,8 @@ class ControllerNode(Node):
             return
         self._stopped = False
         self._phi = robot.steer(self._phi, command.u2, self._dt, self._car)
-        twist = Twist()
         v, w = robot.twist_from_steering(command.u1, self._phi, self._car)
-        twist.linear.x, twist.angular.z = v, w
-        self._cmd_pub.publish(twist)
+        self._publish_cmd(v, w)
         stamp = self.get_clock().now().to_msg()
         steer = Vector3Stamped()
         steer.header.stamp = stamp
@@ -206,14 +208,26 @@ class ControllerNode(Node):
             self._phi = 0.0
             self._controller.reset()
         if time.monotonic() - self._stopped_at <= self._stop_hold:
-            self._cmd_pub.publish(Twist())
+            self._publish_cmd(0.0, 0.0)
+
+    def _publish_cmd(self, v: float, w: float) -> None:
+        """Publish cmd_vel: linear.x = v [m/s], angular.z = w [rad/s] (stamped if asked)."""
+        twist = Twist()
+        twist.linear.x, twist.angular.z = float(v), float(w)
+        if self._stamped:
+            msg = TwistStamped(twist=twist)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = 'base_link'
+            self._cmd_pub.publish(msg)
+        else:
+            self._cmd_pub.publish(twist)
 
     def shutdown(self) -> None:
         """Publish the final zero Twist (for 0.2 s, every 20 ms) and wait for the acks."""
         if not self.context.ok():
             return
         for _ in range(10):
-            self._cmd_pub.publish(Twist())
+            self._publish_cmd(0.0, 0.0)
             time.sleep(0.02)
         self._cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
 

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from neurodyn_nav.core import planner as states
-from neurodyn_nav.core.world import GridGeometry, MapError, occupied_cells, OccupancyMap
+from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, occupied_cells
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -31,6 +31,8 @@ _LEVELS = {
     states.WAITING_FOR_POSE: DiagnosticStatus.WARN,
     states.WAITING_FOR_ACTIVITY: DiagnosticStatus.WARN,
     states.UNREACHABLE: DiagnosticStatus.ERROR,
+    states.COLLIDED: DiagnosticStatus.ERROR,
+    states.CANCELLED: DiagnosticStatus.OK,
 }
 
 

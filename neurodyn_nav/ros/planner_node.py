@@ -16,7 +16,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as core
@@ -28,6 +28,7 @@ from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_field, ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
+from std_msgs.msg import Bool, Empty
 
 
 #: [s] period of the slices that spread the activity while it has not reached the robot
@@ -128,10 +129,16 @@ class PlannerNode(Node):
         self._plan_pub = self.create_publisher(Path, 'plan', RELIABLE)
         self._activity_pub = self.create_publisher(OccupancyGrid, 'activity', LATCHED)
         self._status_pub = self.create_publisher(DiagnosticArray, 'planner_status', RELIABLE)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self._collided = None  # the last collision flag of the simulator (edge: a new collision)
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
         self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self.create_subscription(Empty, 'cancel_goal', self._on_cancel, RELIABLE)
+        self.create_subscription(Bool, 'collision', self._on_collision, LATCHED)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                                 RELIABLE)
         self._timer = self.create_timer(1.0 / rate, self._cycle)
         self._spread_timer = self.create_timer(SLICE, self._spread)
         self._spread_timer.cancel()  # runs only while the activity spreads (decision 20)
@@ -185,7 +192,8 @@ class PlannerNode(Node):
             self._reject('obstacles', str(error))
             return
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells')
+        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
+                               f'(layer {convert.layer_digest(data, geometry)})')
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')
@@ -210,6 +218,36 @@ class PlannerNode(Node):
         heading = 'any heading' if yaw is None else f'heading {yaw:.3f} rad'
         self.get_logger().info(f'goal: ({x:.2f}, {y:.2f}), {heading}')
         self._cycle()  # the change takes effect now, not at the next tick (decision 21)
+
+    def _on_cancel(self, msg: Empty) -> None:
+        if self._planner.goal is None and self._pending_goal is None:
+            self.get_logger().info('cancel_goal: there is no goal to cancel')
+            return
+        self._pending_goal = None
+        self._planner.cancel_goal()
+        self.get_logger().info('goal cancelled: the robot stops until a new goal')
+        self._cycle()
+
+    def _on_collision(self, msg: Bool) -> None:
+        flag, before = bool(msg.data), self._collided
+        self._collided = flag
+        if not flag or before or self._planner.halt is not None and \
+                self._planner.halt[0] in (core.COLLIDED, core.REACHED, core.CANCELLED):
+            return
+        where = '' if self._odom is None else \
+            f' at ({self._odom[0]:.2f}, {self._odom[1]:.2f})'
+        self._planner.collided(f'collision: the robot entered an obstacle cell{where}')
+        self._cycle()
+
+    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        try:
+            convert.check_frame(msg.header, self._frame, 'initialpose')
+            convert.pose_from_msg(msg.pose.pose)
+        except ValueError:
+            return  # the simulator reports it
+        self._planner.placed()
+        self._backup = None
+        self._progress.reset()
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -246,18 +284,22 @@ class PlannerNode(Node):
         self._cycles += 1
         fresh = self._odom is not None and \
             time.monotonic() - self._odom[3] <= self._odom_timeout
+        pose_problem = None
         if fresh and self._planner.field is not None:
             try:
                 self._planner.track_pose(*self._odom[:3])
             except ValueError as error:
                 fresh = False
-                self.get_logger().error(f'robot pose unusable: {error}',
-                                        throttle_duration_sec=2.0)
+                pose_problem = f'the robot pose is unusable: {error}'
+                self.get_logger().error(pose_problem, throttle_duration_sec=2.0)
         status = self._planner.cycle(self._updates)
         if not fresh and status.state in (core.PLANNING, core.REACHED, core.UNREACHABLE,
                                           core.WAITING_FOR_ACTIVITY):
+            if pose_problem is None:
+                pose_problem = 'no odometry yet' if self._odom is None else \
+                    f'odometry is stale (older than odom_timeout {self._odom_timeout:g} s)'
             status = core.PlanStatus(core.WAITING_FOR_POSE, ms_per_update=status.ms_per_update,
-                                     iterations=status.iterations)
+                                     iterations=status.iterations, reason=pose_problem)
         stamp = self.get_clock().now().to_msg()
         moving = status.state == core.PLANNING
         plan = self._recovery(status, fresh) if moving else None
@@ -329,8 +371,9 @@ class PlannerNode(Node):
             values.append(('present', '{:.3f} {:.3f} {:.4f}'.format(*status.present)))
         if self._problem:
             values.append(('last_rejected', self._problem))
-        self._status_pub.publish(convert.status_to_msg(
-            status, name=self.get_name(), stamp=stamp, values=values))
+        msg = convert.status_to_msg(status, name=self.get_name(), stamp=stamp, values=values)
+        self._status_pub.publish(msg)
+        self._diagnostics_pub.publish(msg)
 
     def _log_state(self, status) -> None:
         log = self.get_logger()
@@ -340,7 +383,11 @@ class PlannerNode(Node):
             log.error('goal unreachable: the activity of the goal has stopped spreading without '
                       'reaching the robot; the robot stops (empty plan)')
         elif status.state == core.REACHED:
-            log.info('goal reached')
+            log.info('goal reached: done; the robot stays until a new goal')
+        elif status.state == core.COLLIDED:
+            log.error(f'{status.reason}; the robot stops (empty plan)')
+        elif status.state == core.CANCELLED:
+            log.info('state: cancelled: the robot stops until a new goal')
         else:
             log.info(f'state: {status.state}')
 

@@ -28,7 +28,7 @@ from neurodyn_nav.core.robot import (
     steering_rate_towards,
     step,
 )
-from neurodyn_nav.core.world import MapError, OccupancyMap, World
+from neurodyn_nav.core.world import MapError, OccupancyMap, occupied_cells, World
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
@@ -134,6 +134,8 @@ class SimulatorNode(Node):
                 return
         self._obstacles = grid
         self._obstacles_stamp = stamp or self._obstacles_stamp
+        self.get_logger().info(f'obstacles: {int(occupied_cells(grid[0]).sum())} occupied cells '
+                               f'(layer {convert.layer_digest(*grid)})')
         self._check_inside(placed=True)
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
@@ -163,12 +165,14 @@ class SimulatorNode(Node):
         inside = self._in_obstacle(self._state.x, self._state.y)
         if inside and not self._inside:
             where = f'({self._state.x:.2f}, {self._state.y:.2f})'
+            off = self._world.geometry.cell_of(self._state.x, self._state.y) is None
+            what = 'off the map' if off else 'inside an obstacle cell'
             if placed:
-                self.get_logger().warning(f'the robot at {where} is inside an obstacle cell')
+                self.get_logger().warning(f'the robot at {where} is {what}')
             else:
                 self._collided = True
-                self.get_logger().error(f'collision: the robot entered an obstacle cell at '
-                                        f'{where}')
+                event = 'left the map' if off else 'entered an obstacle cell'
+                self.get_logger().error(f'collision: the robot {event} at {where}')
                 self._publish_collision()
         self._inside = inside
 
@@ -183,8 +187,9 @@ class SimulatorNode(Node):
             u1, w, _ = self._cmd
             self._phi_command = steering_from_twist(u1, w, self._phi_command, self._car)
         elif self._cmd is not None:
-            self.get_logger().warning('cmd_vel is stale: the robot stops',
-                                      throttle_duration_sec=2.0)
+            # a normal stop (the controller is silent after its stop_hold): not a warning
+            self.get_logger().info('cmd_vel is stale: the robot stops',
+                                   throttle_duration_sec=2.0)
             self._cmd = None
         if self._collided and self._stop_on_collision:
             u1 = 0.0
