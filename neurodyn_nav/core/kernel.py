@@ -91,6 +91,7 @@ def _dummy_spec():
 
 TWO64 = math.ldexp(1.0, 64)
 INV64 = math.ldexp(1.0, -64)
+NAN = math.nan
 
 
 def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
@@ -131,11 +132,10 @@ def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fr
                     px = x0 + c + pad
                     mj = m[k2, py + dy, px + dx]
                     d = e[k2, py + dy, px + dx] - e[k, py, px]
-                    f = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
+                    # a neighbour two or more blocks away makes the sum NaN: the general rule
+                    f = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else NAN))
                     if mj > 0.0 and (not use_free or free[oi, iy, x0 + c]):
                         lateral[c] += (weight * mj) * f
-                        if f == 0.0:
-                            slow[c] = True
             # the common case, branch-free over the row: factor 1 or 2**+-64 per term
             for c in range(w):
                 ix = x0 + c
@@ -214,7 +214,7 @@ def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fr
                 d = ne - ei
                 q = nm / mi if same_sign else 0.0
                 ratio = q if d == 0 else (q * TWO64 if d == 64 else (
-                    q * INV64 if d == -64 else math.ldexp(q, d)))
+                    q * INV64 if d == -64 else (math.inf if d > 0 else 0.0)))
                 both = differ and nm > 0.0 and mi > 0.0
                 rmax = max(rmax, ratio if both else -1.0)
                 rmin = min(rmin, ratio if both else math.inf)
@@ -295,9 +295,11 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
         differ = (nm != mi) | (ne != ei)
         new_positive += int(np.count_nonzero(differ & (nm > 0.0) & ~(mi > 0.0)))
         same_sign = differ & (((nm > 0.0) & (mi > 0.0)) | ((nm < 0.0) & (mi < 0.0)))
-        with np.errstate(over='ignore', divide='ignore', invalid='ignore'):
-            ratio = np.ldexp(nm[same_sign] / mi[same_sign],
-                             ne[same_sign].astype(np.int64) - ei[same_sign])
+        d = ne[same_sign].astype(np.int64) - ei[same_sign]
+        q = nm[same_sign] / mi[same_sign]
+        # as the kernel: a change of more than one block counts as an infinite ratio (or 0)
+        ratio = np.where(d == 0, q, np.where(d == 64, q * TWO64, np.where(
+            d == -64, q * INV64, np.where(d > 0, math.inf, 0.0))))
         positive = (nm[same_sign] > 0.0)
         if positive.any():
             rmax = max(rmax, float(ratio[positive].max()))
