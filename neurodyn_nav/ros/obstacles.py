@@ -6,6 +6,7 @@
     ros2 run neurodyn_nav obstacles add X0 Y0 X1 Y1 [X0 Y0 X1 Y1 ...]
     ros2 run neurodyn_nav obstacles remove X0 Y0 X1 Y1 [...]
     ros2 run neurodyn_nav obstacles clear
+    ros2 run neurodyn_nav obstacles clear --map config/maps/open_50x30.yaml --hold inf
 
 A box is ``[x0, y0, x1, y1]`` in metres (map frame); it covers every cell that contains a point
 of it. The helper takes the present layer (the newest ``obstacles`` message, else an empty layer
@@ -13,7 +14,15 @@ on the ``map``'s grid), changes it and publishes the whole layer on ``obstacles`
 (transient-local, stamped now, so the nodes take it as the newest), waits until every
 subscriber has it and exits; ``--hold S`` keeps it published S more seconds (``inf``: until
 Ctrl-C) for subscribers that start later. ``remove`` changes the dynamic layer only: cells of the
-static map stay obstacles.
+static map stay obstacles. ``--map FILE.yaml`` (a map_server map) also publishes that map on
+``map`` (transient-local) and stays its publisher while it holds: the map server of a by-hand
+session on a machine without nav2_map_server (docs/ros.md).
+
+Before it publishes, the helper waits until every subscriber of ``obstacles`` that the graph
+shows is matched (and at least ``--subscribers N``); after, until every one has acknowledged
+the layer. A layer that is not acknowledged within ``--ack-timeout`` is reported with exit
+code 3, as is a missing subscriber. The printed ``layer`` fingerprint is the one the planner and
+the simulator log when they take it.
 """
 
 import argparse
@@ -22,7 +31,8 @@ import sys
 import time
 
 from nav_msgs.msg import OccupancyGrid
-from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, resample, World
+from neurodyn_nav.core.world import (GridGeometry, load_map, MapError, OccupancyMap, resample,
+                                     World)
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
@@ -123,7 +133,8 @@ def _parse(argv):
     parser.add_argument('coordinates', nargs='*', metavar='X0 Y0 X1 Y1',
                         help='one or more boxes, four numbers each [m]')
     parser.add_argument('--wait', type=float, default=10.0, metavar='S',
-                        help='wait up to S seconds for the map, the present layer and the subscribers '
+                        help='wait up to S seconds for the map, the present layer and the '
+                             'subscribers '
                              '(default: %(default)s)')
     parser.add_argument('--subscribers', type=int, default=0, metavar='N',
                         help='wait (up to --wait) until at least N nodes subscribe to obstacles; '
@@ -136,6 +147,9 @@ def _parse(argv):
                         help='keep publishing S seconds after every subscriber has the layer '
                              '(inf: until Ctrl-C; default: %(default)s)')
     parser.add_argument('--frame-id', default='map', help='frame of the layer')
+    parser.add_argument('--map', metavar='FILE.yaml', default=None,
+                        help='also publish this map_server map on map (and use its grid), '
+                             'e.g. with clear --hold inf as the map server of a session')
     options = parser.parse_args(argv)
     if options.action == 'clear':
         if options.coordinates:
@@ -174,6 +188,17 @@ def _settle_subscribers(node: ObstaclesHelper, options) -> int:
 
 def _run(node: ObstaclesHelper, options) -> int:
     log = node.get_logger()
+    if options.map is not None:
+        try:
+            occupancy = load_map(options.map)
+        except (MapError, OSError, ValueError) as error:
+            print(f'obstacles: error: --map {options.map}: {error}', file=sys.stderr)
+            return 1
+        map_pub = node.create_publisher(OccupancyGrid, 'map', LATCHED)
+        map_pub.publish(convert.grid_to_msg(occupancy.data, occupancy.geometry,
+                                            frame_id=options.frame_id,
+                                            stamp=node.get_clock().now().to_msg()))
+        node.map_geometry = occupancy.geometry
     # the map, and the present layer if someone publishes one
     spin.spin_until_stopped(node, until=lambda: node.map_geometry is not None and (
         node.layer is not None or node.other_publishers() == 0), timeout=options.wait)
