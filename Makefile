@@ -12,7 +12,7 @@ export MPLBACKEND := Agg
 
 ACTIVATE := source $(VENV)/bin/activate && source install/setup.bash
 
-.PHONY: venv build demo demo-headless test bench suite figures clean
+.PHONY: venv build demo demo-headless test bench suite figures faults soak clean
 
 venv: $(VENV)/.installed
 
@@ -49,6 +49,17 @@ suite: build
 figures: build
 	mkdir -p docs/figures
 	$(ACTIVATE) && python -m neurodyn_nav figures --out docs/figures
+
+# Long tests of faults and load (docs/robustness.md, parts 3 and 4): not part of `make test`.
+# NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
+faults: build
+	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider test/test_faults.py test/test_load.py
+
+SOAK_RUNS ?= 100
+SOAK_SPEED ?= 4.0
+soak: build
+	$(ACTIVATE) && python -m neurodyn_nav soak --runs $(SOAK_RUNS) --speed $(SOAK_SPEED) \
+	  --out $(OUT)/soak --doc docs/robustness.md
 
 clean:
 	rm -rf build install log $(OUT)
