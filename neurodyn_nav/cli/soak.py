@@ -46,6 +46,21 @@ def scenario_files(runs: int, folder: pathlib.Path, *, size=DEFAULT_SIZE) -> lis
     return files
 
 
+def odometry_lost(odom, rate: float) -> int:
+    """
+    Return how many odometry messages are missing between those of ``odom`` (in order).
+
+    ``odom``: ``(stamp, x [m], y [m], |v| [m/s])`` per message; ``rate`` [Hz]: the simulator's
+    (one message per tick, ``|v| / rate`` metres of travel per tick).
+    """
+    lost = 0
+    for (_, x0, y0, v0), (_, x1, y1, v1) in zip(odom, odom[1:]):
+        if v0 > MOVING and v1 > MOVING:
+            ticks = math.hypot(x1 - x0, y1 - y0) / (v1 / rate)
+            lost += max(0, int(round(ticks)) - 1)
+    return lost
+
+
 def bag_losses(bag: pathlib.Path, rate: float) -> dict:
     """
     Return what ``bag`` holds: odometry count, its span [s], odometry lost, inputs missing.
@@ -67,11 +82,7 @@ def bag_losses(bag: pathlib.Path, rate: float) -> dict:
                 odom.append((stamp, p.x, p.y, abs(msg.twist.twist.linear.x)))
     finally:
         reader.close()
-    lost = 0
-    for (_, x0, y0, v0), (_, x1, y1, v1) in zip(odom, odom[1:]):
-        if v0 > MOVING and v1 > MOVING:
-            ticks = math.hypot(x1 - x0, y1 - y0) / (v1 / rate)
-            lost += max(0, int(round(ticks)) - 1)
+    lost = odometry_lost(odom, rate)
     missing = [name for name in ('map', 'initialpose', 'goal_pose', 'obstacles')
                if not counts.get(name)]
     span = (odom[-1][0] - odom[0][0]) / 1e9 if len(odom) > 1 else 0.0
