@@ -58,16 +58,11 @@ def test_a_car_facing_away_turns_round_and_penalty_1_is_the_paper():
     paper, backing = _away_from_the_goal(FieldParams(reverse_penalty=1.0))
     assert paper.at_target(backing[-1])
     assert reverse_share(paper, backing) > 0.9  # the symmetric field backs the whole way
-    # penalty 1 is exactly the symmetric field: the same landscape as the lattice without it
-    assert np.array_equal(paper.log_activity(), _symmetric_reference(paper))
-
-
-def _symmetric_reference(field):
-    reference = NeuralField(field.geometry, FieldParams(reverse_penalty=1.0))
-    reference.lattice = build_lattice(24)  # the lattice of the paper, no penalty argument
-    reference.set_target(110.5, 20.5)
-    settle(reference)
-    return reference.log_activity()
+    # penalty 1 is exactly the paper's field: w = mu/d for all six motions, ascent argmax x_j
+    np.testing.assert_array_equal(paper.lattice.weights, 1.0 / paper.lattice.distances)
+    assert np.all(np.asarray(paper._log_preference) == 0.0)
+    log_x = paper.log_activity()
+    assert log_x[backing[1]] == max(log_x[n] for _, n in paper.neighbours(backing[0]))
 
 
 def test_generated_worlds_forward_where_the_optimum_needs_no_reverse():
