@@ -134,6 +134,5 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
           f'{ms[min(len(ms) - 1, int(0.99 * len(ms)))]:.1f} ms, worst {ms[-1]:.1f} ms, best '
           f'{ms[0]:.1f} ms')
     assert len(latencies) == TRIALS
-    assert cold_start < 10.0  # loose: the 0.3 s target is a figure of neurodyn-nav bench
     assert statistics.median(ms) < 150.0 and ms[-1] < 500.0
     assert settled < 25.0

@@ -377,6 +377,7 @@ def main(argv=None):
         out['nav2_maps'] = realtime.bench_nav2(names=NAV2_MAPS)
         write_section(docs / 'benchmarks.md', 'nav2 maps', realtime.nav2_section(out['nav2_maps']))
     write_section(docs / 'benchmarks.md', 'headline', realtime.headline_section(out))
+    realtime.place_first(docs / 'benchmarks.md', 'headline')
     for kind in ('neural', 'conventional'):
         out['controller_us_per_command'][kind] = round(bench_controller(kind), 1)
         print(f'{kind:>18} controller: {out["controller_us_per_command"][kind]} us per command')

@@ -191,8 +191,10 @@ def cold_start_section(core, topics):
         f'lattice hops, {core["route_m"]:.1f} m (the lattice optimum {core["optimum_m"]:.1f} m; '
         'no pair of cells in the house is 185 m apart). Over topics: the planner node as a '
         'process with the packaged parameters (20 cycles/s, spreading slices, decision 20 of '
-        'docs/planner.md), the goal published by a probe, the time to the first '
-        '`command_pose` of the route; between two cold starts a goal near the robot.', '',
+        'docs/planner.md), the goal published by a probe once the process has its map, the '
+        'time to the first `command_pose`; each cold start a fresh process (no activity of an '
+        'earlier goal; its numba kernel compiles in the background meanwhile, decision 19).',
+        '',
         '| measure | value |', '|---|---|',
         f'| goal to first command over topics ({len(colds)} runs) | median '
         f'{statistics.median(colds):.3f} s, worst {max(colds):.3f} s |' if colds else
@@ -328,6 +330,21 @@ def nav2_section(results):
             f'{"COLLIDED" if loop["collided"] else "no collision"}, {loop["driven_m"]:.1f} m '
             f'driven in {loop["time_s"]:.0f} s, {loop["recoveries"]} recoveries |')
     return '\n'.join(lines) + '\n'
+
+
+def place_first(path, name):
+    """Move section ``name`` of the markdown file ``path`` to just after its title and preamble."""
+    text = path.read_text()
+    start, end = f'<!-- section: {name} -->', f'<!-- end: {name} -->'
+    if start not in text or end not in text:
+        return
+    before, rest = text.split(start, 1)
+    body, after = rest.split(end, 1)
+    block = f'{start}{body}{end}\n'
+    text = before.rstrip('\n') + '\n' + after
+    first = text.find('<!-- section: ')
+    text = text + '\n' + block if first < 0 else text[:first] + block + '\n' + text[first:]
+    path.write_text(text.rstrip('\n') + '\n')
 
 
 def headline_section(out):
