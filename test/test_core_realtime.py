@@ -134,12 +134,17 @@ def test_the_budget_spends_updates_only_while_the_activity_spreads():
     assert planner.field.at_target(rollout[-1])
     # in the landscape: the steady rate again, whatever the budget
     assert planner.cycle(1, budget=120.0).iterations == hops + 1
-    # an obstacle change restarts the reach: the budget is spent again, until it is back
+    # an obstacle change restarts the reach but leaves the landscape: the steady rate
     layer = np.zeros((40, 60), dtype=np.int8)
     layer[20, 10] = 100
     planner.set_obstacles(layer, planner.world.geometry)
+    assert not planner.spreading()
+    status = planner.cycle(1, budget=120.0)
+    assert status.iterations == hops + 2 and status.state == core.PLANNING
+    # a new goal is a cold start again
+    planner.set_goal(55.5, 30.5)
     assert planner.spreading()
-    assert planner.cycle(1, budget=120.0).iterations > hops + 2
+    assert planner.cycle(1, budget=120.0).iterations > hops + 10
     assert not planner.spreading()
 
 

@@ -124,6 +124,7 @@ class Planner:
         self.present = None     # neuron (k, iy, ix)
         self._dynamic = None    # (data int8 [iy, ix], GridGeometry) as last given
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
+        self._cold = False  # a new goal or field whose activity has not reached the robot yet
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
         self.cusp_reach = 0.25
@@ -165,6 +166,7 @@ class Planner:
         self.world, self.field, self.goal, self.factor = world, field, goal, factor
         if not same:
             self.present = None
+            self._cold = True
             self.goal_blocked = False
         self._apply_obstacles(retarget=not same)
         return dropped
@@ -222,6 +224,7 @@ class Planner:
             raise GoalError('no map yet: a goal needs a map first')
         self.field.set_target(x, y, yaw)
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
+        self._cold = True
         self.goal_blocked = False
         self.halt = None
 
@@ -382,15 +385,20 @@ class Planner:
         """
         Return True while the present target's activity has not reached the present location.
 
-        After a goal, a map or a change that cut the front, until the robot is in the
+        After a goal or a new field (a map of another geometry), until the robot is in the
         landscape; False once it is, or once the activity has stopped spreading short of it
-        (unreachable), and with no goal, no field or no present location.
+        (unreachable), and with no goal, no field or no present location. An obstacle change
+        restarts the reach too (decision 7) but leaves the landscape around the robot: the
+        robot follows it at the steady rate, and a callback is not kept waiting by the spreading
+        (docs/planner.md, decision 20).
         """
-        if self.field is None or self.goal is None or self.present is None or \
-                self.goal_blocked:
+        if not self._cold or self.field is None or self.goal is None or \
+                self.present is None or self.goal_blocked:
             return False
-        return not self.field.in_reach(self.present) and \
-            not self.field.unreachable_from(self.present)
+        if self.field.in_reach(self.present):
+            self._cold = False
+            return False
+        return not self.field.unreachable_from(self.present)
 
     def spread(self, budget, *, cost=0.0):
         """

@@ -197,8 +197,8 @@ class PlannerNode(Node):
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')
-        # the change takes effect now, not at the next tick (decision 21); the reach restarts
-        # with the new obstacles, and the slices of _spread regrow it
+        # the change takes effect now, not at the next tick (decision 21); the landscape stays
+        # around the robot, so no spreading slices follow (decision 20)
         self._cycle()
 
     def _on_goal(self, msg: PoseStamped) -> None:
