@@ -361,7 +361,7 @@ class Planner:
             directions.add(MOTION_NAMES[slot].split('-')[0])
         return len(directions) > 1
 
-    def _arrive(self, present, stats):
+    def _arrive(self, present, stats, neurons=()):
         """
         Return REACHED at the target (or settled short of it), or a plan for the last metres.
 
@@ -376,6 +376,12 @@ class Planner:
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
         x, y, yaw = self._pose
         gx, gy, gyaw = self.goal
+        if gyaw is not None and len(neurons) > 1 and abs(math.remainder(
+                yaw - gyaw, 2 * math.pi)) > self.goal_yaw_tolerance:
+            # a straight segment cannot turn the car: the lattice's K-turn goes on
+            # (docs/closed_loop.md, decision 5; rooms seed 6 sat at the goal point 0.95 rad off)
+            plan = tuple(self.field.pose_of(n) for n in neurons)
+            return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
         heading = yaw if gyaw is None else gyaw
         plan = ((x, y, heading), (gx, gy, heading))
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
@@ -459,6 +465,6 @@ class Planner:
         if len(neurons) < 2:
             return PlanStatus(WAITING_FOR_ACTIVITY, present=present, plan=(present,), **stats)
         if self._settles_short(neurons):
-            return self._arrive(present, stats)
+            return self._arrive(present, stats, neurons)
         plan = tuple(self.field.pose_of(n) for n in neurons)
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
