@@ -15,6 +15,7 @@ import signal
 import time
 
 from neurodyn_nav.bag import common
+from neurodyn_nav.cli.soak import odometry_lost
 from neurodyn_nav.core.planner import REACHED
 from neurodyn_nav.core.world import load_map
 from neurodyn_nav.ros.system import wait_for_log
@@ -191,7 +192,11 @@ def _record(stack, bag, storage):
 
 
 def _readable(bag) -> tuple:
-    """Return (messages, odometry receive times [s], error) of ``bag`` (the folder or its file)."""
+    """
+    Return (messages, odometry rows, error) of ``bag`` (the folder or its file).
+
+    An odometry row: ``(receive time [s], x [m], y [m], |v| [m/s])``.
+    """
     target = bag
     if not (bag / 'metadata.yaml').is_file():
         files = sorted(bag.glob('*.mcap')) + sorted(bag.glob('*.db3'))
@@ -199,13 +204,16 @@ def _readable(bag) -> tuple:
             return 0, [], 'no storage file'
         target = files[0]
     total, odom = 0, []
+    store = common.typestore()
     try:
         reader = common.open_bag(target)
         try:
-            for connection, stamp, _ in common.read_messages(reader):
+            for connection, stamp, data in common.read_messages(reader):
                 total += 1
                 if connection.topic.endswith('odom'):
-                    odom.append(stamp / 1e9)
+                    msg = store.deserialize_cdr(data, connection.msgtype)
+                    p = msg.pose.pose.position
+                    odom.append((stamp / 1e9, p.x, p.y, abs(msg.twist.twist.linear.x)))
         finally:
             reader.close()
     except common.BagError as error:  # the clear error of a bag that cannot be read
@@ -234,12 +242,14 @@ def test_recorder_signal(tmp_path, ros, sig, storage):
         recorder.wait(timeout=20.0)
         recorder.log.close()
         total, odom, error = _readable(bag)
-        gaps = max((b - a for a, b in zip(odom, odom[1:])), default=float('nan'))
-        tail = signalled - odom[-1] if odom else float('nan')
+        lost = odometry_lost(odom, 100.0)  # the simulator's rate [Hz]
+        gaps = max((b[0] - a[0] for a, b in zip(odom, odom[1:])), default=float('nan'))
+        tail = signalled - odom[-1][0] if odom else float('nan')
         print(f'FAULT recorder {sig.name} ({storage}): exit {recorder.returncode}; '
               f'metadata.yaml {(bag / "metadata.yaml").is_file()}; readable {total} messages, '
-              f'{len(odom)} odometry (the probe received {received} in the last 3 s), largest '
-              f'gap {gaps:.3f} s, last {tail:.3f} s before the signal; error: {error}')
+              f'{len(odom)} odometry (the probe received {received} in the last 3 s), {lost} of '
+              f'them missing, largest gap {gaps:.3f} s, last {tail:.3f} s before the signal; '
+              f'error: {error}')
         if sig == signal.SIGKILL:
             # docs/robustness.md, open case: the writer keeps the messages until it closes
             assert total == 0, 'a killed recorder now leaves messages: update docs/robustness.md'
@@ -248,9 +258,13 @@ def test_recorder_signal(tmp_path, ros, sig, storage):
         assert recorder.returncode == 0
         assert (bag / 'metadata.yaml').is_file()
         assert error is None
-        in_window = [t for t in odom if t >= signalled - 3.0]
-        assert len(in_window) >= 0.95 * received, (len(in_window), received)
-        assert gaps < 0.1  # [s] no hole in the odometry (100 Hz)
+        # complete: no odometry missing from its first message to the signal (a late timer
+        # tick of the simulator on the loaded machine is a gap in time, not a lost message; the
+        # recorder's subscriptions start up to a second after its first log line)
+        assert len(odom) >= 0.5 * received, (len(odom), received)
+        assert lost == 0
+        span = odom[-1][0] - odom[0][0]
+        assert len(odom) >= 0.8 * 100.0 * span  # no hole while at rest either (100 Hz)
         assert tail < 0.2  # [s] up to the signal
     finally:
         stack.stop_all()
