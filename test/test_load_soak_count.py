@@ -38,3 +38,11 @@ def test_table_sums_the_runs():
             {'reached': False, 'collided': True, 'timed_out': True, 'error': 'x', 'lost': 2,
              'odom': 10, 'odom_expected': 0}]
     assert table(rows).splitlines()[-1] == '| 2 | 1 | 1 | 1 | 1 | 2 | 1000 / 1000 (100.0 %) |'
+
+
+def test_bad_arguments_exit_2_with_a_message(capsys):
+    from neurodyn_nav.cli import main
+    assert main(['soak', '--runs', '0']) == 2
+    assert '--runs must be >= 1, got 0' in capsys.readouterr().err
+    assert main(['soak', '--speed', '50']) == 2
+    assert '--speed must lie in [0.1, 10], got 50.0' in capsys.readouterr().err
