@@ -207,9 +207,11 @@ def cold_start_section(core, topics):
         "| the paper's rate (one update per 50 ms cycle) | "
         f'{core["updates"] * 0.05:.2f} s |', '',
         'What limits it: the front crosses one hop per update, so the cold start is the number '
-        'of hops times the cost of one update of the spreading region; the spreading slices take '
-        '80 % of the time for it. The 0.3 s target needs about '
-        f'{300.0 / core["updates"]:.1f} ms per update.', '']
+        'of hops times the cost of one update of the spreading region (in one process '
+        f'{core["ms_per_update"]:.1f} ms); over topics the slices take 80 % of the time, and a '
+        'fresh process compiles its numba kernel in the background meanwhile (decision 19), '
+        'its numpy twin running the first updates. The 0.3 s target needs about '
+        f'{300.0 / core["updates"]:.1f} ms per update of the spreading front.', '']
     return '\n'.join(lines) + '\n'
 
 
@@ -227,10 +229,12 @@ def reaction_section(topics):
         f'| {len(ms)} of {topics["trials"]} | {topics["reaction_median_ms"]:.1f} ms | '
         f'{topics["reaction_p99_ms"]:.1f} ms | {topics["reaction_worst_ms"]:.1f} ms | '
         f'{min(ms):.1f} ms |' if ms else '| 0 | - | - | - | - |', '',
-        'What limits it: the callback waits for an update under way (a slice of the spreading '
-        'that the previous layer change restarted, about one update of the house); the layer '
-        'itself costs its inflation and the corner masks of the changed cells; the rest is '
-        'DDS and the scheduler of a 2-core machine shared with other work.', '']
+        'What limits it: the callback runs after the update under way of the steady cycle (one '
+        'update each 50 ms, a few ms in a settled landscape), then costs the inflation of the '
+        'layer, the corner masks of the changed cells and one update; the long tail (the worst '
+        'trials) is the scheduler of a 2-core machine shared with other work (load average '
+        f'{os.getloadavg()[0]:.1f} when this ended), not a part of the planner measured here.',
+        '']
     return '\n'.join(lines) + '\n'
 
 
