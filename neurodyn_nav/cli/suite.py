@@ -359,7 +359,9 @@ def section(rows, *, trackings, command, wall_s, size, plot_name=None):
         f'{kinds["clutter"]} clutter, {sudden} of them with a sudden obstacle; {size[0]} to '
         f'{size[1]} cells of 1 m a side; wall time {wall_s / 60:.1f} min with 2 workers). '
         'Targets: every goal reached, 0 collisions, 0 livelocks or timeouts, length / optimum '
-        'p95 <= 1.15.',
+        'p95 <= 1.15. The wall time is mostly the closed loop itself (about 0.07 s per metre '
+        'driven, `control_dt` 0.01 s) and the pure-Python lattice optimum; for a quicker look '
+        'use `--worlds 30` or `--tracking neural`, and for one world `--seeds 7 --plot out.png`.',
         '',
         table(rows, trackings),
         '',
