@@ -45,12 +45,22 @@ class SuiteError(ValueError):
 # ------------------------------------------------------------------------- the lattice optimum
 def _optimum_function():
     """
-    Return ``shortest_path_length(field, start_neuron) -> float [m]``, the lattice optimum.
+    Return ``optimum(field, start_neuron) -> float [m]``, the lattice optimum as a length.
 
-    The one switch to another reference (the package's Dijkstra over the field's own motions).
+    The one switch to another reference. The package's Dijkstra over the field's own motions
+    finds the cheapest path as the field weighs it (a backward motion counts more, decision 18
+    of docs/planner.md); the suite compares the driven length with that path's plain length.
     """
-    from neurodyn_nav.core.lattice_optimum import shortest_path_length
-    return shortest_path_length
+    from neurodyn_nav.core.lattice_optimum import shortest_path
+
+    def optimum(field, start):
+        _, neurons = shortest_path(field, start)
+        if not neurons:
+            return math.inf
+        res = field.geometry.resolution
+        return sum(res * math.hypot(b[2] - a[2], b[1] - a[1])
+                   for a, b in zip(neurons, neurons[1:]))
+    return optimum
 
 
 def lattice_optimum(world, field_params=None, *, pose=None, with_events=False):
@@ -388,8 +398,10 @@ def section(rows, *, trackings, command, wall_s, size, plot_name=None):
         f'the suite sets `max_time` = {TIME_FACTOR:g} x optimum / v_d + {TIME_SLACK:g} s of '
         f'simulated time), or the car drove more than {LIVELOCK_RATIO:g} x the optimum. '
         "*Length / optimum*: the driven length (the car's trajectory) over the lattice optimum "
-        "(Dijkstra over the planner's motion lattice, cell-centre distances, from the start "
-        'neuron to the target neuron); with a sudden obstacle the optimum is the length driven '
+        "(`core/lattice_optimum.py`: Dijkstra over the planner's motion lattice, cell-centre "
+        'distances, from the start neuron to the target neuron; the cheapest path as the field '
+        'weighs backward motions, measured by its plain length); with a sudden obstacle the '
+        'optimum is the length driven '
         "until the box appeared plus the optimum from the car's pose then, around the box. "
         'Statistics over the reached runs; the car may stop up to `goal_tolerance` short, so a '
         'ratio can be just under 1. *Reverse share*: the distance driven with `u1 < 0` over the '
