@@ -4,7 +4,7 @@ The planner's cold start, reaction latency and CPU use at its default rate, on a
 One planner process with config/neurodyn_nav.yaml as shipped (20 cycles/s, one network update
 per cycle, the spreading slices of decision 20) on the 90 x 90 x 24 house with door L closed;
 the test publishes the map, the goal and a stationary robot's odometry, from the upper-left
-corner to the upper-right one (the longest route of the house: 134 lattice hops, 166 m). The
+corner to the upper-right one (the longest route of the house: 132 lattice hops, 166 m). The
 cold start is the time from the publication of the goal to the first command pose. CPU use is
 read from /proc/<pid>/stat before the goal, while the activity spreads and once it has settled.
 Then, ``TRIALS`` times, a one-cell box is put on the command location (``robot_radius`` 0 for
@@ -123,7 +123,7 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
     during = 100.0 * (cpu_seconds(process.pid) - trials_cpu) / (time.monotonic() - trials_began)
 
     ms = sorted(1000.0 * t for t in latencies)
-    print(f'cold start (goal published -> first command pose, {MAP}, 134 hops): '
+    print(f'cold start (goal published -> first command pose, {MAP}, 132 hops): '
           f'{cold_start:.3f} s')
     print(f'planner CPU at the default rate (20 cycles/s x 1 update, 90 x 90 x 24 house): '
           f'{idle:.1f} % waiting for a goal, {spreading:.1f} % in the {WINDOW:g} s after the '
