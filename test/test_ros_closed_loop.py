@@ -111,6 +111,7 @@ def test_house_door_closes(house_run):
     assert summary['reached'] and not summary['collided'], summary
     assert house_run['code'] == 0
     assert len(summary['events_fired']) == 1, 'Door L never closed'
+    assert summary['layers_unacknowledged'] == 0  # every node had every layer (issue 13)
     # Door L closed in front of the robot: it went round through the lower rooms
     assert summary['path_length'] > 150.0
     assert house_run['outputs']['record'][0] == 0, 'the recorder did not close the bag'

@@ -33,12 +33,14 @@ from neurodyn_nav.core.world import load_map, MapError, World
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Bool
 
 _JUMP = 2.0  # [m] an odometry step longer than this is a reset, not travel
+ACK_TIMEOUT = 1.0  # [s] every subscriber of obstacles acknowledges a layer within this
 
 
 class ScenarioDriver(Node):
@@ -94,6 +96,7 @@ class ScenarioDriver(Node):
         self._began = None  # monotonic time of the first goal
         self._created = time.monotonic()
         self.result = None
+        self._unacked = 0  # layers not acknowledged by every subscriber of obstacles
         self._map_pub = self.create_publisher(OccupancyGrid, 'map', LATCHED)
         self._obstacles_pub = self.create_publisher(OccupancyGrid, 'obstacles', LATCHED)
         self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', RELIABLE)
@@ -117,6 +120,14 @@ class ScenarioDriver(Node):
         data = self._events.layer_data()
         self._obstacles_pub.publish(convert.grid_to_msg(data, self._world.geometry,
                                                         frame_id=self._frame, stamp=self._now()))
+        # every node that subscribes must have the layer (issue 13); a late one gets it from the
+        # transient-local history, the driver being up for the whole run
+        if not self._obstacles_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
+            self._unacked += 1
+            self.get_logger().error(
+                f'obstacles: the layer (layer {convert.layer_digest(data, self._world.geometry)}) '
+                f'was not acknowledged by every subscriber within {ACK_TIMEOUT:g} s: the nodes '
+                'may disagree')
 
     def _send_goal(self) -> None:
         goal = self._goal
@@ -250,6 +261,7 @@ class ScenarioDriver(Node):
             'goal_distance': None if odom is None else round(
                 math.hypot(odom[0] - self._goal.x, odom[1] - self._goal.y), 3),
             'goal': [self._goal.x, self._goal.y, self._goal.yaw],
+            'layers_unacknowledged': self._unacked,
         }
         (self.get_logger().info if reached else self.get_logger().error)(f'run ended: {why}')
 
