@@ -89,10 +89,7 @@ def lattice_optimum(world, field_params=None, *, pose=None, with_events=False):
 # ------------------------------------------------------------------------- one world
 def default_params_path():
     """Return the packaged parameter file (config/neurodyn_nav.yaml)."""
-    try:
-        return share_path('config/neurodyn_nav.yaml')
-    except IndexError:  # share_path in a source tree directly under / (e.g. /work/main)
-        return pathlib.Path(__file__).resolve().parents[2] / 'config' / 'neurodyn_nav.yaml'
+    return share_path('config/neurodyn_nav.yaml')
 
 
 def robot_radius_of(params_path):
