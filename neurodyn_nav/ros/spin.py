@@ -121,7 +121,7 @@ def node_usage(name: str, doc: str) -> str:
     """Return the ``--help`` text of node executable ``name`` from its module ``doc``."""
     return (f'usage: ros2 run neurodyn_nav {name} [--ros-args -p NAME:=VALUE ... '
             '--params-file FILE]\n\n' + (doc or '').strip() + '\n\nThe parameters, with '
-            f'their ranges: ros2 param describe /NODE NAME, or config/neurodyn_nav.yaml.\n')
+            'their ranges: ros2 param describe /NODE NAME, or config/neurodyn_nav.yaml.\n')
 
 
 def spin_node(make_node, name, *, args=None, usage: str = None) -> int:
