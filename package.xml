@@ -25,11 +25,14 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <!-- the compiled field kernel; without numba the planner uses its numpy twin (same results) -->
+  <exec_depend>python3-numba</exec_depend>
   <!-- rosbags (record, replay, bag-report) has no rosdep key: `pip install rosbags` (README). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

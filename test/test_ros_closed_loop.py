@@ -3,41 +3,30 @@ The closed loop as real processes: scenario driver, planner, controller, simulat
 
 Study 4.1 with the V-shaped obstacles published mid-run and the house where Door L closes as the
 robot approaches it: the robot reaches the goal without a collision. The house run is recorded,
-and replaying only its inputs (map, obstacles, goal_pose, initialpose) into fresh planner,
-controller and simulator nodes reproduces it: the same goal is reached without a collision and
-the path stays within ``REPRODUCE_TOLERANCE`` of the recorded one (issue 5, section 3).
+and ``neurodyn-nav reproduce`` replays only its inputs (map, obstacles, goal_pose, initialpose)
+into fresh planner, controller and simulator nodes: the same goal is reached without a
+collision and the trajectory stays within ``REPRODUCE_TOLERANCE`` of the recorded one.
 """
 
+import json
 import math
 import re
+import subprocess
 import time
 
-from neurodyn_nav.bag import common
 from neurodyn_nav.core.scenario import load_scenario
 import pytest
-import rclpy
-from ros_nav import (
-    overrides,
-    path_deviation,
-    path_length,
-    Probe,
-    SCENARIOS,
-    spin_until,
-    start_stack,
-    stop_all,
-    summary_of,
-)
-from ros_util import start, stop
+from ros_nav import overrides, SCENARIOS, SPEED, start_stack, stop_all, summary_of
+from ros_util import executable, start, stop
 
 # Real processes in real time on a 2-core machine: a test that misses a deadline once is run
 # again once (pytest-rerunfailures); a second miss fails.
 pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
 
-#: [m] largest distance of the reproduced path from the recorded one (measured: 0.2 to 0.5 m,
-#: once 1.4 m; the difference comes from where, between two planner cycles, the robot is when
-#: the activity reaches it and when Door L closes: the processes' timing is not replayed).
+#: [m] largest distance between the recorded and the reproduced trajectories of the house
+#: (``reproduce`` sends Door L's closing when the new robot has travelled as far as the recorded
+#: one: docs/bags.md; the processes' timing is not replayed).
 REPRODUCE_TOLERANCE = 1.5
-INPUTS = ('map', 'obstacles', 'goal_pose', 'initialpose')
 
 
 def run_scenario(name: str, *, timeout: float, bag=None):
@@ -57,28 +46,6 @@ def run_scenario(name: str, *, timeout: float, bag=None):
         outputs = stop_all(processes)
     print(driver_output)
     return summary_of(driver_output), driver_code, outputs
-
-
-def recorded_odom(bag) -> list:
-    """Return the (x, y) of every odometry message in ``bag``."""
-    reader = common.open_bag(bag)
-    try:
-        store = common.typestore()
-        odom = [c for c in reader.connections if c.topic == '/odom']
-        points = []
-        for connection, _, data in common.read_messages(reader, odom):
-            msg = store.deserialize_cdr(data, connection.msgtype)
-            points.append((msg.pose.pose.position.x, msg.pose.pose.position.y))
-        return points
-    finally:
-        reader.close()
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 @pytest.fixture(scope='module')
@@ -117,44 +84,18 @@ def test_house_door_closes(house_run):
     assert house_run['outputs']['record'][0] == 0, 'the recorder did not close the bag'
 
 
-def test_reproduce_house_run_from_its_bag_inputs(house_run, ros):
-    """Replay only the inputs into fresh nodes: same goal, no collision, nearly the same path."""
-    bag = house_run['bag']
-    recorded = recorded_odom(bag)
-    assert len(recorded) > 100
-    scenario = load_scenario(SCENARIOS / 'house_door_closes.yaml')
-    spec = overrides(scenario)
-    probe = Probe('reproduce_probe')
-    processes = start_stack(spec)
-    assert spin_until(probe.node, lambda: len(probe.odom) > 0, 30.0), 'no odometry'
-    replay = start('replay', bag, '--topics', *INPUTS, '--wait-for', 'goal_pose', 'initialpose',
-                   '--delay', '1.0', '--hold', 'inf')
-    began = time.monotonic()
-    try:
-        reached = spin_until(probe.node, lambda: probe.state == 'reached', 150.0)
-        spin_until(probe.node, lambda: False, 0.5)
-    finally:
-        replay_code, replay_output = stop(replay)
-        outputs = stop_all(processes)
-        probe.destroy()
-    print(replay_output)
-    elapsed = time.monotonic() - began
-    assert reached, outputs['planner'][1][-3000:]
-    assert not probe.collided
-    placed = [(x, y) for t, x, y, _, _ in probe.odom]
-    # the reproduced run starts when the replayed initial pose puts the robot at the start
-    start_pose = scenario.start
-    first = next((i for i, (x, y) in enumerate(placed)
-                  if abs(x - start_pose.x) < 0.1 and abs(y - start_pose.y) < 0.1), None)
-    assert first is not None, f'the robot was never at the start: first odometry {placed[:3]}'
-    placed = placed[first:]
-    goal = scenario.goal
-    x, y = placed[-1]
-    assert ((x - goal.x) ** 2 + (y - goal.y) ** 2) ** 0.5 <= 1.0
-    deviation = path_deviation(placed, recorded)
-    back = path_deviation(recorded, placed)
-    print(f'reproduce: recorded path {path_length(recorded):.2f} m, reproduced '
-          f'{path_length(placed):.2f} m; largest distance reproduced -> recorded '
-          f'{deviation:.3f} m, recorded -> reproduced {back:.3f} m; {elapsed:.1f} s')
-    assert deviation <= REPRODUCE_TOLERANCE
-    assert back <= REPRODUCE_TOLERANCE
+def test_reproduce_house_run_from_its_bag_inputs(house_run, tmp_path):
+    """``neurodyn-nav reproduce`` on the house bag: same goal, no collision, nearly the same path."""
+    out = tmp_path / 'reproduced'
+    done = subprocess.run(
+        executable('neurodyn-nav') + ['reproduce', str(house_run['bag']), '--speed', str(SPEED),
+                                      '--out', str(out), '--json'],
+        capture_output=True, text=True, timeout=400)
+    print(done.stdout[-4000:], done.stderr[-3000:])
+    assert done.returncode == 0
+    result = json.loads([line for line in done.stdout.splitlines()
+                         if line.startswith('{')][-1])
+    for name in ('recorded', 'reproduced'):
+        assert result[name]['reached'] and not result[name]['collided'], result[name]
+        assert result[name]['goal_distance'] <= 1.0
+    assert result['trajectory_distance'] <= REPRODUCE_TOLERANCE

@@ -39,7 +39,13 @@ def main(argv=None):
     if name not in _COMMANDS:
         print(f"neurodyn-nav: unknown command '{name}'\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(_COMMANDS[name][0])
+    try:
+        module = importlib.import_module(_COMMANDS[name][0])
+    except ModuleNotFoundError as error:  # demo, reproduce, soak need ROS 2 (rclpy, messages)
+        print(f"neurodyn-nav {name}: error: needs the Python module '{error.name}', which is not "
+              'installed: source ROS 2 Jazzy and this workspace (source install/setup.bash), or '
+              'use the Makefile, whose venv has everything', file=sys.stderr)
+        return 2
     return int(module.main(rest) or 0)
 
 
