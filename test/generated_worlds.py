@@ -1,5 +1,7 @@
 """Seeded random worlds for the field tests: clutter and walls on a small grid."""
 
+import math
+
 from neurodyn_nav.core.field import FieldParams, NeuralField
 from neurodyn_nav.core.world import GridGeometry
 import numpy as np
@@ -38,3 +40,27 @@ def settle(field, limit=3000):
         if field.settled:
             break
     return field
+
+
+def segment_touches_obstacle(obstacles, a, b):
+    """
+    Return True when the segment between the centres of cells a and b meets an obstacle cell.
+
+    Independent of segment_cells: the segment is sampled at every grid-line crossing and the
+    midpoints between them, and each point is looked up in every closed cell that holds it.
+    """
+    (_, iy, ix), (_, jy, jx) = a, b
+    dx, dy = jx - ix, jy - iy
+    ts = {0.0, 1.0}
+    for d in (dx, dy):
+        if d:
+            ts |= {(n + 0.5) / abs(d) for n in range(abs(d))}
+    ts = sorted(ts)
+    ny, nx = obstacles.shape
+    for t in ts + [(u + v) / 2 for u, v in zip(ts, ts[1:])]:
+        x, y = ix + 0.5 + t * dx, iy + 0.5 + t * dy
+        for cx in {math.floor(x), math.ceil(x) - 1}:
+            for cy in {math.floor(y), math.ceil(y) - 1}:
+                if not (0 <= cx < nx and 0 <= cy < ny) or obstacles[cy, cx]:
+                    return True
+    return False

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from generated_worlds import random_problem, random_world, settle  # noqa: E402, I100
+from generated_worlds import (  # noqa: E402, I100
+    random_problem, random_world, segment_touches_obstacle as _touches, settle)
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
@@ -24,30 +25,6 @@ SCENARIOS = sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
 def _length(field, neurons):
     return field.geometry.resolution * sum(math.hypot(b[2] - a[2], b[1] - a[1])
                                            for a, b in zip(neurons, neurons[1:]))
-
-
-def _touches(obstacles, a, b):
-    """
-    Independent check: does the segment between the cell centres touch an obstacle cell.
-
-    The segment is split where it crosses a grid line; every crossing point and every piece's
-    midpoint is looked up in all the closed cells that contain it (two or four at a grid line).
-    """
-    (_, iy, ix), (_, jy, jx) = a, b
-    dx, dy = jx - ix, jy - iy
-    ts = {0.0, 1.0}
-    for d in (dx, dy):
-        if d:
-            ts |= {(n + 0.5) / abs(d) for n in range(abs(d))}
-    ts = sorted(ts)
-    points = ts + [(u + v) / 2 for u, v in zip(ts, ts[1:])]
-    for t in points:
-        x, y = ix + 0.5 + t * dx, iy + 0.5 + t * dy
-        for cx in {math.floor(x), math.ceil(x) - 1}:
-            for cy in {math.floor(y), math.ceil(y) - 1}:
-                if obstacles[cy, cx]:
-                    return True
-    return False
 
 
 def scenario_field(path):

@@ -27,6 +27,8 @@ from neurodyn_nav.core.scenario import Event, Pose, Scenario, Trigger
 from neurodyn_nav.core.world import GridGeometry, inflate, OccupancyMap, save_map
 import numpy as np
 
+from generated_worlds import segment_touches_obstacle as _touches  # noqa: I100
+
 # a loaded machine (make test on 2 cores) must not turn slow data generation into a failure
 CALM = [HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large,
         HealthCheck.function_scoped_fixture]
@@ -56,30 +58,6 @@ def worlds(draw, *, low=6, high=18):
     (sy, sx), (gy, gx) = free[i], free[j]
     k = draw(st.integers(0, n_theta - 1))
     return mask, (int(sx), int(sy), k), (int(gx), int(gy)), n_theta
-
-
-def _touches(obstacles, a, b):
-    """
-    Return True when the segment between the centres of cells a and b meets an obstacle cell.
-
-    Independent of segment_cells: the segment is sampled at every grid-line crossing and the
-    midpoints between them, and each point is looked up in every closed cell that holds it.
-    """
-    (_, iy, ix), (_, jy, jx) = a, b
-    dx, dy = jx - ix, jy - iy
-    ts = {0.0, 1.0}
-    for d in (dx, dy):
-        if d:
-            ts |= {(n + 0.5) / abs(d) for n in range(abs(d))}
-    ts = sorted(ts)
-    ny, nx = obstacles.shape
-    for t in ts + [(u + v) / 2 for u, v in zip(ts, ts[1:])]:
-        x, y = ix + 0.5 + t * dx, iy + 0.5 + t * dy
-        for cx in {math.floor(x), math.ceil(x) - 1}:
-            for cy in {math.floor(y), math.ceil(y) - 1}:
-                if not (0 <= cx < nx and 0 <= cy < ny) or obstacles[cy, cx]:
-                    return True
-    return False
 
 
 def _legal(field, a, b):
