@@ -36,8 +36,9 @@ neural_field_planner:
                               # fraction of the time (0: updates_per_cycle only)
     horizon: 12               # [lattice steps] rollout published on plan
     goal_heading: true        # the goal's orientation counts (a zero quaternion: any heading)
-    goal_tolerance: 0.75      # [m] the robot this close to the goal has reached it
-    goal_yaw_tolerance: 0.7853981633974483  # [rad] and this close to its heading, if any
+    xy_goal_tolerance: 0.75   # [m] the robot this close to the goal has reached it (Nav2's name;
+                              # the same value as scenario_driver's: test_ros_params.py)
+    yaw_goal_tolerance: 0.7853981633974483  # [rad] and this close to its heading, if any
     odom_timeout: 0.5         # [s] older odometry: empty plan
     publish_activity_every: 10  # [cycles] activity landscape for RViz (0: never)
     status_period: 1.0        # [s] planner_status at least this often, and on every change
@@ -58,7 +59,7 @@ tracking_controller:
     v_d: 1.0                  # [m/s] desired linear velocity
     gain_reading: unit_dc     # unit_dc | literal | input_scaled (docs/tracking.md)
     beta1_reading: derived    # derived | literal
-    goal_tolerance: 0.5       # [m] largest |e1| at which the end of the plan counts as reached
+    end_lateral_tolerance: 0.5  # [m] largest |e1| at which the end of the plan counts as reached
     end_margin: 0.05          # [m]
     cusp_margin: 0.05         # [m]
     allow_reverse: true
@@ -102,8 +103,8 @@ scenario_driver:
   ros__parameters:
     scenario_file: ''         # or the first command-line argument
     timeout: 600.0            # [s]
-    goal_tolerance: 1.0       # [m]
-    goal_yaw_tolerance: 0.7853981633974483  # [rad]
+    xy_goal_tolerance: 0.75   # [m] reached: within this of the goal position (the planner's)
+    yaw_goal_tolerance: 0.7853981633974483  # [rad] and this of its heading (the planner's)
     start_tolerance: 0.5      # [m]
     resend_period: 1.0        # [s] initialpose / goal again while not taken
     start_delay: 1.0          # [s] before placing the robot (discovery)

@@ -9,7 +9,7 @@ neural_field_planner:
   ros__parameters:
     planning_resolution: 0.2  # [m] = 2.6 (2 pi / 24) / k_max of the car below
     robot_radius: 0.15        # [m] inflation
-    goal_tolerance: 0.15      # [m]
+    xy_goal_tolerance: 0.15   # [m]
     required_movement_radius: 0.1  # [m] progress check: this far ...
     movement_time_allowance: 10.0  # [s] ... within this long
 
@@ -19,7 +19,7 @@ tracking_controller:
     a2: -225.0                # [1/m^2] -9 / 0.2^2
     a3: -25.0                 # [1/m] -5 / 0.2
     v_d: 0.2                  # [m/s]
-    goal_tolerance: 0.1       # [m]
+    end_lateral_tolerance: 0.1  # [m] largest |e1| at the end of the plan
     end_margin: 0.01          # [m]
     cusp_margin: 0.01         # [m]
     search_ahead: 0.6         # [m]
@@ -28,6 +28,10 @@ tracking_controller:
     wheelbase: 0.2            # [m]
     v_max: 0.2                # [m/s]
     phi_max: 0.5976404123945914   # [rad] the packaged car's angle
+
+scenario_driver:
+  ros__parameters:
+    xy_goal_tolerance: 0.15   # [m] the planner's
 
 robot_simulator:
   ros__parameters:

@@ -174,5 +174,5 @@ def test_closed_loop_on_the_nav2_sandbox_with_the_small_car(tmp_path):
     for _, x, y, _ in result['trajectory']:
         assert not world.in_obstacle(x, y)
     x, y = result['trajectory'][-1][1:3]
-    assert math.hypot(x - 1.9, y) <= params.run_options.goal_tolerance + 0.2
+    assert math.hypot(x - 1.9, y) <= params.run_options.xy_goal_tolerance + 0.2
     assert load_map(share_path('config/maps/nav2/tb3_sandbox.yaml')).geometry.nx == 384

@@ -180,3 +180,16 @@ def test_inputs_after_the_start_go_by_distance(tmp_path):
     assert [(topic, t) for _, t, topic, *_ in later] == [('/obstacles', pytest.approx(1.55))]
     assert later[0][0] == pytest.approx(10.0)  # x = 5 m at the goal, 15 m at the last odometry
     assert later[0][4][0].durability.name == 'TRANSIENT_LOCAL'  # replayed latched, as recorded
+
+
+def test_the_driver_tolerances_are_the_planners_and_old_names_are_refused(tmp_path):
+    """Nav2's names, the planner's rule and value (issue 13); a bag of the old names says so."""
+    run = compare.Run(bag=tmp_path, goals=[(0.0, 5.0, 0.0, 0.0)])
+    assert run.tolerances() == (0.75, pytest.approx(math.pi / 4))
+    assert run.at_goal((4.3, 0.0, 0.7)) and not run.at_goal((4.2, 0.0, 0.0))
+    assert not run.at_goal((4.5, 0.0, 0.8))  # near enough, 46 degrees off
+    run.parameters = {'scenario_driver': {'xy_goal_tolerance': 1.0}}
+    assert run.at_goal((4.1, 0.0, 0.0))
+    run.parameters = {'scenario_driver': {'goal_tolerance': 1.0}}
+    with pytest.raises(common.BagError, match="'goal_tolerance', renamed 'xy_goal_tolerance'"):
+        run.at_goal((4.1, 0.0, 0.0))

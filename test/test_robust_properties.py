@@ -229,7 +229,7 @@ def test_the_planner_api_under_obstacle_layers_that_may_cover_the_goal(world, bo
     """Planner.set_obstacles with any layer (the goal covered too): a state, a legal command."""
     mask, start, goal, n_theta = world
     ny, nx = mask.shape
-    planner = Planner(FieldParams(n_theta=n_theta), goal_tolerance=0.0)
+    planner = Planner(FieldParams(n_theta=n_theta), xy_goal_tolerance=0.0)
     data = np.where(mask, 100, 0).astype(np.int8)
     planner.set_map(OccupancyMap(GridGeometry(nx, ny, 1.0, 0.0, 0.0), data))
     planner.set_goal(goal[0] + 0.5, goal[1] + 0.5)

@@ -104,6 +104,8 @@ def test_out_of_range_values_stop_a_node_at_start_with_the_reason():
         ('controller', {'kind': 'fuzzy'}, 'kind must be one of neural, conventional'),
         ('controller', {'v_d': 0.0}, 'Parameter v_d out of range'),
         ('simulator', {'rate': -5.0}, 'Parameter rate out of range'),
+        ('planner', {'goal_tolerance': 0.75}, 'goal_tolerance was renamed: use xy_goal_'),
+        ('controller', {'goal_tolerance': 0.5}, 'end_lateral_tolerance'),
     ]
     for exe, values, reason in cases:
         process = start_node(exe, {
@@ -123,7 +125,7 @@ def test_out_of_range_and_read_only_values_are_refused_at_run_time(node):
         assert 'Parameter updates_per_cycle out of range' in result.reason
         result = set_one(node, 'neural_field_planner', 'A', 5.0)
         assert not result.successful and 'read-only' in result.reason
-        result = set_one(node, 'neural_field_planner', 'goal_tolerance', math.nan)
+        result = set_one(node, 'neural_field_planner', 'xy_goal_tolerance', math.nan)
         assert not result.successful and 'out of range' in result.reason
         result = set_one(node, 'neural_field_planner', 'horizon', 20)
         assert result.successful, result.reason
@@ -191,3 +193,33 @@ def test_the_file_holds_the_core_defaults():
         if name not in ('robot_radius', 'planning_resolution'):  # None in RunOptions: the file's
             assert getattr(RunOptions(), name) == planner[name], name
             assert getattr(params.run_options, name) == planner[name], name
+
+
+@pytest.mark.parametrize('extra', [None, 'small_car.yaml'])
+def test_one_goal_tolerance_for_the_planner_the_driver_and_the_runner(extra):
+    """Nav2's names, one value each: the planner's and the driver's sections agree (issue 13)."""
+    spec = read_params_file(PARAMS)
+    if extra is not None:  # a file given after the packaged one overrides its names
+        for node_name, block in read_params_file(PARAMS.parent / extra).items():
+            spec.setdefault(node_name, {}).update(block)
+    planner, driver = spec['neural_field_planner'], spec['scenario_driver']
+    for name in ('xy_goal_tolerance', 'yaw_goal_tolerance'):
+        assert planner[name] == driver[name], (extra, name)
+    options = load_params(PARAMS.parent / extra).run_options if extra else \
+        packaged_params().run_options  # the headless runner reads the planner's section
+    assert (options.xy_goal_tolerance, options.yaw_goal_tolerance) == (
+        planner['xy_goal_tolerance'], planner['yaw_goal_tolerance'])
+    assert 'goal_tolerance' not in spec['tracking_controller']  # its own concept, its own name
+
+
+@pytest.mark.parametrize('section, old, new', [
+    ('neural_field_planner', 'goal_tolerance', 'xy_goal_tolerance'),
+    ('neural_field_planner', 'goal_yaw_tolerance', 'yaw_goal_tolerance'),
+    ('scenario_driver', 'goal_tolerance', 'xy_goal_tolerance'),
+    ('tracking_controller', 'goal_tolerance', 'end_lateral_tolerance'),
+])
+def test_an_old_tolerance_name_is_an_error_naming_the_new_one(tmp_path, section, old, new):
+    path = tmp_path / 'old.yaml'
+    path.write_text(f'{section}:\n  ros__parameters:\n    {old}: 0.5\n')
+    with pytest.raises(ValueError, match=f"{section}: '{old}' was renamed: use .*{new}"):
+        load_params(path)

@@ -15,13 +15,13 @@ import math
 import pathlib
 
 from neurodyn_nav.bag import common
-from neurodyn_nav.core.planner import REACHED
+from neurodyn_nav.core.config import packaged_params
+from neurodyn_nav.core.planner import REACHED, within_goal
 import numpy as np
 import yaml
 
-#: The driver's defaults (ros/scenario_node.py) when a bag has no recorded parameters.
-_GOAL_TOLERANCE = 1.0  # [m]
-_GOAL_YAW_TOLERANCE = math.pi / 4  # [rad]
+#: The driver's parameters renamed by issue 13 (a bag recorded before is refused, naming them).
+_RENAMED = {'goal_tolerance': 'xy_goal_tolerance', 'goal_yaw_tolerance': 'yaw_goal_tolerance'}
 _SAME_GOAL = 1e-3  # [m] a planner status is about a goal this close to it
 
 
@@ -82,8 +82,13 @@ class Run:
     def tolerances(self) -> tuple:
         """Return the goal tolerances [m], [rad] of the run's driver (recorded, else defaults)."""
         driver = (self.parameters or {}).get('scenario_driver', {})
-        return (float(driver.get('goal_tolerance', _GOAL_TOLERANCE)),
-                float(driver.get('goal_yaw_tolerance', _GOAL_YAW_TOLERANCE)))
+        for old, new in _RENAMED.items():
+            if old in driver and new not in driver:  # a bag of the old names: say so
+                raise common.BagError(f'the recorded scenario_driver has {old!r}, renamed '
+                                      f'{new!r} (issue 13): record the bag again')
+        defaults = packaged_params().run_options  # the planner's, the driver's and the runner's
+        return (float(driver.get('xy_goal_tolerance', defaults.xy_goal_tolerance)),
+                float(driver.get('yaw_goal_tolerance', defaults.yaw_goal_tolerance)))
 
     def at_goal(self, pose) -> bool:
         """Return True if ``pose`` (x, y, yaw) is within the driver's tolerances of the goal."""
@@ -91,9 +96,7 @@ class Run:
         if goal is None or pose is None:
             return False
         distance, angle = self.tolerances()
-        near = math.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= distance
-        return near and (goal[2] is None
-                         or abs(math.remainder(pose[2] - goal[2], 2 * math.pi)) <= angle)
+        return within_goal(*pose[:3], goal, distance, angle)  # the driver's and planner's rule
 
     @property
     def reached_at(self):

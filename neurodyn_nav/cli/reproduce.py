@@ -248,6 +248,7 @@ def main(argv=None) -> int:
     try:
         recorded = compare.read_run(options.bag)
         _inputs(recorded)
+        recorded.tolerances()  # a bag of the old tolerance names is refused here, with the new
         stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
         bag_path = options.bag.resolve()
         out = options.out or bag_path.parent / f'{bag_path.name}_reproduced_{stamp}'

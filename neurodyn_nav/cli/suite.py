@@ -388,9 +388,10 @@ def section(rows, *, trackings, command, wall_s, size, plot_name=None):
         'further on.',
         '',
         '**The definitions.** *Reached*: the runner reports the goal reached (the car within '
-        '`goal_tolerance` of it, with its heading). *Collision*: a trajectory sample (every '
-        '`control_dt`) in a raw (not inflated) obstacle cell as it was at that moment, or off '
-        'the map; the first such point is listed. *Livelock / timeout*: the run ended without '
+        '`xy_goal_tolerance` of it and `yaw_goal_tolerance` of its heading). *Collision*: a '
+        'trajectory sample (every `control_dt`) in a raw (not inflated) obstacle cell as it '
+        'was at that moment, or off the map; the first such point is listed. *Livelock / '
+        'timeout*: the run ended without '
         "reaching and without the planner reporting the goal unreachable (the runner's limits; "
         f'the suite sets `max_time` = {TIME_FACTOR:g} x optimum / v_d + {TIME_SLACK:g} s of '
         f'simulated time), or the car drove more than {LIVELOCK_RATIO:g} x the optimum. '
@@ -400,8 +401,8 @@ def section(rows, *, trackings, command, wall_s, size, plot_name=None):
         'weighs backward motions, measured by its plain length); with a sudden obstacle the '
         'optimum is the length driven '
         "until the box appeared plus the optimum from the car's pose then, around the box. "
-        'Statistics over the reached runs; the car may stop up to `goal_tolerance` short, so a '
-        'ratio can be just under 1. *Reverse share*: the distance driven with `u1 < 0` over the '
+        'Statistics over the reached runs; the car may stop up to `xy_goal_tolerance` short, so '
+        'a ratio can be just under 1. *Reverse share*: the distance driven with `u1 < 0` over the '
         "distance driven (from the result's `commands`). *Max lateral error* and *max "
         "abs(du2/ds)*: the runner's `tracking_metrics` per run; the table gives their "
         'distribution over the worlds.',

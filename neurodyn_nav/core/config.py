@@ -3,12 +3,13 @@ Parameter files: one YAML for the nodes and the headless runner (ROS 2 params-fi
 
 The file is keyed by node name, ``node_name: ros__parameters: {...}``, as ``--params-file``
 expects. The runner reads the same file: the planner's model constants (every FieldParams
-field) and its ``robot_radius``, ``goal_tolerance`` and ``horizon`` from ``neural_field_planner``,
-the gains from ``tracking_controller``, the car from ``robot_simulator`` and its own options from
-``headless_runner``. Names that belong to the nodes only (rates, topics, timeouts: the packaged
-file's names that no core dataclass holds) are accepted and ignored here; any other unknown name
-is an error that names it. The packaged file (:func:`packaged_params`) is the product's one set
-of defaults; test/test_ros_params.py checks it against the dataclasses and the nodes.
+field) and its ``robot_radius``, ``xy_goal_tolerance``, ``yaw_goal_tolerance`` and ``horizon``
+from ``neural_field_planner``, the gains from ``tracking_controller``, the car from
+``robot_simulator`` and its own options from ``headless_runner``. Names that belong to the
+nodes only (rates, topics, timeouts: the packaged file's names that no core dataclass holds)
+are accepted and ignored here; a renamed one (:data:`RENAMED`) is an error naming its new name,
+and so is any other unknown name. The packaged file (:func:`packaged_params`) is the product's
+one set of defaults; test/test_ros_params.py checks it against the dataclasses and the nodes.
 """
 
 import copy
@@ -52,8 +53,29 @@ _FIELD_RENAMES = {'n_theta': 'headings'}
 FIELD_NAMES = {_FIELD_RENAMES.get(f.name, f.name): f.name for f in fields(FieldParams)}
 
 #: Parameters of the planner's section that the headless runner takes into its RunOptions.
-RUNNER_FROM_PLANNER = ('robot_radius', 'goal_tolerance', 'horizon', 'required_movement_radius',
-                       'movement_time_allowance', 'planning_resolution')
+RUNNER_FROM_PLANNER = ('robot_radius', 'xy_goal_tolerance', 'yaw_goal_tolerance', 'horizon',
+                       'required_movement_radius', 'movement_time_allowance',
+                       'planning_resolution')
+
+#: Renamed parameters (issue 13: Nav2's names, one meaning each): an old name in any section is
+#: an error that names the new one, never silently accepted or ignored.
+RENAMED = {
+    'goal_tolerance': 'xy_goal_tolerance [m] (tracking_controller: end_lateral_tolerance [m], '
+                      'the largest |e1| at the end of the plan)',
+    'goal_yaw_tolerance': 'yaw_goal_tolerance [rad]',
+}
+
+
+def _check_renamed(spec, path):
+    """Raise ValueError when a section of ``spec`` uses a renamed parameter (:data:`RENAMED`)."""
+    for node, block in spec.items():
+        block = (block or {}).get('ros__parameters', {}) if isinstance(block, dict) else None
+        if not isinstance(block, dict):
+            continue
+        for name in block:
+            if name in RENAMED:
+                raise ValueError(f'{path}: {node}: {name!r} was renamed: use {RENAMED[name]}')
+
 
 #: The packaged parameter file: the product's defaults, for the nodes and the headless runner.
 PACKAGED = 'config/neurodyn_nav.yaml'
@@ -148,6 +170,7 @@ def load_params(path=None):
     if unknown:
         raise ValueError(f'{path}: unknown node section(s) {unknown}; known: '
                          f'{sorted(known_nodes)}')
+    _check_renamed(spec, path)
     planner = _section(spec, 'neural_field_planner', path)
     values = {}
     runner_values = {}

@@ -85,7 +85,7 @@ class Planner:
     """World, field, goal and present location; :meth:`cycle` runs the network and reads it out."""
 
     def __init__(self, field_params=None, *, robot_radius=0.0, unknown_is_obstacle=True,
-                 horizon=12, goal_tolerance=0.0, goal_yaw_tolerance=math.pi / 4,
+                 horizon=12, xy_goal_tolerance=0.0, yaw_goal_tolerance=math.pi / 4,
                  planning_resolution=None):
         """
         Create an empty planner (no map yet).
@@ -98,8 +98,8 @@ class Planner:
         own resolution, the paper (docs/planner.md, decision 22).
 
         ``robot_radius`` [m] inflates obstacles; ``horizon`` [steps] is the rollout length.
-        ``goal_tolerance`` [m] > 0 also counts a tracked pose (:meth:`track_pose`) within that
-        distance of the goal, and within ``goal_yaw_tolerance`` [rad] of its heading when the
+        ``xy_goal_tolerance`` [m] > 0 also counts a tracked pose (:meth:`track_pose`) within
+        that distance of the goal, and within ``yaw_goal_tolerance`` [rad] of its heading when the
         goal has one, as reached; 0 keeps the lattice rule (present neuron = target neuron).
         """
         self.field_params = (field_params or FieldParams()).validate()
@@ -110,10 +110,10 @@ class Planner:
         self.robot_radius = float(robot_radius)
         self.unknown_is_obstacle = bool(unknown_is_obstacle)
         self.horizon = horizon
-        if not (math.isfinite(goal_tolerance) and goal_tolerance >= 0.0):
-            raise ValueError(f'goal_tolerance must be >= 0, got {goal_tolerance!r}')
-        self.goal_tolerance = float(goal_tolerance)
-        self.goal_yaw_tolerance = float(goal_yaw_tolerance)
+        if not (math.isfinite(xy_goal_tolerance) and xy_goal_tolerance >= 0.0):
+            raise ValueError(f'xy_goal_tolerance must be >= 0, got {xy_goal_tolerance!r}')
+        self.xy_goal_tolerance = float(xy_goal_tolerance)
+        self.yaw_goal_tolerance = float(yaw_goal_tolerance)
         downsample_factor(1.0, planning_resolution)  # a bad value raises here
         self.planning_resolution = planning_resolution
         self.factor = 1           # fine cells per planning cell along x and y
@@ -331,11 +331,12 @@ class Planner:
 
     def _within_goal(self, x, y, yaw):
         """Return True when pose (x, y, yaw) is within the goal tolerances."""
-        return within_goal(x, y, yaw, self.goal, self.goal_tolerance, self.goal_yaw_tolerance)
+        return within_goal(x, y, yaw, self.goal, self.xy_goal_tolerance,
+                           self.yaw_goal_tolerance)
 
     def pose_at_goal(self):
         """Return True when the last tracked pose is within the goal tolerances."""
-        if self.goal is None or self._pose is None or self.goal_tolerance <= 0.0:
+        if self.goal is None or self._pose is None or self.xy_goal_tolerance <= 0.0:
             return False
         return self._within_goal(*self._pose)
 
@@ -348,7 +349,7 @@ class Planner:
         backward motions): a car would need a K-turn of several cusps to shift by a cell that
         the tolerance already accepts, and it may never finish one.
         """
-        if self.goal_tolerance <= 0.0 or self._pose is None or len(neurons) < 2:
+        if self.xy_goal_tolerance <= 0.0 or self._pose is None or len(neurons) < 2:
             return False
         px, py, pyaw = self.field.pose_of(neurons[0])
         x, y, _ = self._pose
@@ -365,19 +366,19 @@ class Planner:
         """
         Return REACHED at the target (or settled short of it), or a plan for the last metres.
 
-        With ``goal_tolerance`` > 0 and a tracked pose, "reached" means the pose is within both
-        tolerances (issue 13: the lattice target alone once said reached 0.945 m from the goal
+        With ``xy_goal_tolerance`` > 0 and a tracked pose, "reached" means the pose is within
+        both tolerances (issue 13: the lattice target alone once said reached 0.945 m from the goal
         and 45 degrees off); until it is, the plan is the straight segment from the robot to the
         goal point at the goal's heading (or the robot's, for any heading), which the controller
         drives forward or in reverse. Without a tolerance the lattice rule stands (the paper).
         """
-        if self.goal_tolerance <= 0.0 or self._pose is None:
+        if self.xy_goal_tolerance <= 0.0 or self._pose is None:
             self.halt = (REACHED, '')  # a reached goal is done
             return PlanStatus(REACHED, command=present, plan=(present,), present=present, **stats)
         x, y, yaw = self._pose
         gx, gy, gyaw = self.goal
         if gyaw is not None and len(neurons) > 1 and abs(math.remainder(
-                yaw - gyaw, 2 * math.pi)) > self.goal_yaw_tolerance:
+                yaw - gyaw, 2 * math.pi)) > self.yaw_goal_tolerance:
             # a straight segment cannot turn the car: the lattice's K-turn goes on
             # (docs/closed_loop.md, decision 5; rooms seed 6 sat at the goal point 0.95 rad off)
             plan = tuple(self.field.pose_of(n) for n in neurons)

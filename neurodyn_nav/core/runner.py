@@ -41,7 +41,9 @@ class RunOptions:
     cycle_updates: int = 1       # network updates per planner cycle (closed loop)
     cycle_period: float = 0.25   # planner cycle [s] (closed loop)
     max_time: float = 0.0        # simulated time limit [s] (closed loop; 0: from max_updates)
-    goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal has reached
+    xy_goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal position
+    yaw_goal_tolerance: float = math.pi / 4  # [rad] and within this of its heading (if it has one)
+    #                                  has reached (Nav2's names; the planner's and driver's too)
     robot_radius: float = None   # [m] inflation when the scenario gives none (None: closed loop
     #                              the parameter file's neural_field_planner.robot_radius, else 0)
     required_movement_radius: float = loop.ProgressParams.required_movement_radius  # [m]
@@ -67,6 +69,12 @@ class RunOptions:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be > 0, got {value!r}')
+        if not (math.isfinite(self.xy_goal_tolerance) and self.xy_goal_tolerance >= 0.0):
+            raise ValueError(f'xy_goal_tolerance must be >= 0, got {self.xy_goal_tolerance!r}')
+        if not (math.isfinite(self.yaw_goal_tolerance)
+                and 0.0 <= self.yaw_goal_tolerance <= math.pi):
+            raise ValueError(f'yaw_goal_tolerance must be in [0, pi], got '
+                             f'{self.yaw_goal_tolerance!r}')
         if self.robot_radius is not None and not (
                 math.isfinite(self.robot_radius) and self.robot_radius >= 0.0):
             raise ValueError(f'robot_radius must be >= 0, got {self.robot_radius!r}')
@@ -100,8 +108,8 @@ def clearance(scenario, options):
 class Simulation:
     """A scenario's planner (world + field) and its pending events, shared by every mode."""
 
-    def __init__(self, scenario, field_params=None, *, horizon=12, goal_tolerance=0.0,
-                 robot_radius=None, planning_resolution=None):
+    def __init__(self, scenario, field_params=None, *, horizon=12, xy_goal_tolerance=0.0,
+                 yaw_goal_tolerance=math.pi / 4, robot_radius=None, planning_resolution=None):
         """Load the scenario's map and set start and goal; raise ValueError on bad input."""
         self.scenario = scenario
         params = field_params or FieldParams()
@@ -109,7 +117,8 @@ class Simulation:
         if robot_radius is None:
             robot_radius = scenario.robot_radius or 0.0
         self.planner = Planner(params, robot_radius=robot_radius, horizon=horizon,
-                               goal_tolerance=goal_tolerance,
+                               xy_goal_tolerance=xy_goal_tolerance,
+                               yaw_goal_tolerance=yaw_goal_tolerance,
                                planning_resolution=planning_resolution)
         self.planner.set_map(load_map(scenario.map_path))
         self.world, self.field = self.planner.world, self.planner.field
@@ -164,13 +173,14 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
     """
     options = (options or RunOptions()).validate()
     wall_start = time.perf_counter()
-    tolerance = options.goal_tolerance if options.tracking != 'none' else 0.0
+    tolerance = options.xy_goal_tolerance if options.tracking != 'none' else 0.0
     resolution = options.planning_resolution
     if resolution is None:  # as clearance(): the lattice run is the paper's, the loop the file's
         from neurodyn_nav.core.config import packaged_params
         resolution = 0.0 if options.tracking == 'none' else \
             packaged_params().run_options.planning_resolution
-    sim = Simulation(scenario, field_params, horizon=options.horizon, goal_tolerance=tolerance,
+    sim = Simulation(scenario, field_params, horizon=options.horizon, xy_goal_tolerance=tolerance,
+                     yaw_goal_tolerance=options.yaw_goal_tolerance,
                      robot_radius=clearance(scenario, options), planning_resolution=resolution)
     if options.tracking == 'none':
         result = _run_lattice(sim, options)

@@ -68,7 +68,7 @@ class TrackingParams:
     v_d: float = 1.0  # [m/s] desired linear velocity
     gain_reading: str = 'unit_dc'  # 'unit_dc' (chosen), 'literal', 'input_scaled'
     beta1_reading: str = 'derived'  # 'derived' (chosen), 'literal'
-    goal_tolerance: float = 0.5  # [m] largest |e1| at which reaching the end counts as done
+    end_lateral_tolerance: float = 0.5  # [m] largest |e1| at which reaching the end counts as done
     end_margin: float = 0.05  # [m] done once s >= length - end_margin (and |e1| in tolerance)
     cusp_margin: float = 0.05  # [m] switch to the next run once s >= its cusp - cusp_margin
     allow_reverse: bool = True  # segments whose poses face against the motion are reversed
@@ -88,7 +88,7 @@ class TrackingParams:
         if self.beta1_reading not in BETA1_READINGS:
             raise ValueError(f'beta1_reading must be one of {BETA1_READINGS}, '
                              f'got {self.beta1_reading!r}')
-        for name in ('A1', 'A2', 'k1', 'k2', 'v_d', 'goal_tolerance', 'search_ahead'):
+        for name in ('A1', 'A2', 'k1', 'k2', 'v_d', 'end_lateral_tolerance', 'search_ahead'):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
         for name in ('end_margin', 'cusp_margin', 'search_behind', 'replan_blend', 'steer_taper'):
@@ -461,7 +461,7 @@ class TrackingController:
         self._v2 = self._v2 * decay2 + b2 * tan_phi * (1.0 - decay2) / prm.A2
         last_run = self._run + 1 >= self._path.num_runs
         if self._done or (last_run and ref.s >= self._path.length - prm.end_margin
-                          and abs(e1) <= prm.goal_tolerance):
+                          and abs(e1) <= prm.end_lateral_tolerance):
             self._done = True
             self._last_distance = 0.0
             self._previous = None

@@ -64,9 +64,9 @@ def declare_tracking(params: ParameterSet) -> dict:
         'beta1_reading': params.declare(
             'beta1_reading', 'derived', 'reading of eqns (12), (16) (docs/tracking.md)',
             choices=BETA1_READINGS),
-        'goal_tolerance': params.declare(
-            'goal_tolerance', 0.5, 'largest |e1| at which the end of the plan counts as reached '
-            '[m]', low=1e-3, high=BIG),
+        'end_lateral_tolerance': params.declare(
+            'end_lateral_tolerance', 0.5, 'largest |e1| at which the end of the plan counts as '
+            'reached [m] (not a goal tolerance)', low=1e-3, high=BIG),
         'end_margin': params.declare('end_margin', 0.05, 'done within this of the end [m]',
                                      **metres),
         'cusp_margin': params.declare('cusp_margin', 0.05, 'next run within this of a cusp [m]',

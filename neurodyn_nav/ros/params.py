@@ -11,6 +11,7 @@ parameters with a fixed set of values are checked by an on-set callback.
 
 import math
 
+from neurodyn_nav.core.config import RENAMED
 from neurodyn_nav.core.robot import CarParams
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -38,6 +39,11 @@ class ParameterSet:
         self._runtime = {}  # name -> callable(value) applied after a successful set
         node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._apply)
+        # rclpy ignores a given parameter the node never declares: a renamed one would be lost
+        overrides = getattr(node, '_parameter_overrides', None) or {}
+        renamed = sorted(set(overrides) & set(RENAMED))
+        if renamed:
+            raise ParameterError(f'parameter {renamed[0]} was renamed: use {RENAMED[renamed[0]]}')
 
     def declare(self, name: str, default, description: str, *, low=None, high=None,
                 choices=None, read_only: bool = True, on_change=None):

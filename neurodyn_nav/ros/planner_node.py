@@ -78,15 +78,15 @@ class PlannerNode(Node):
             'goal_heading', True, "the goal's orientation is the target heading (false: any "
             'heading; an all-zero quaternion always means any heading)', read_only=False,
             on_change=lambda v: setattr(self, '_goal_heading', v))
-        goal_tolerance = params.declare(
-            'goal_tolerance', defaults.goal_tolerance, 'the robot within this distance of the '
-            'goal has reached it '
-            '[m] (0: only the target neuron counts)', low=0.0, high=BIG, read_only=False,
-            on_change=lambda v: setattr(self._planner, 'goal_tolerance', v))
-        goal_yaw_tolerance = params.declare(
-            'goal_yaw_tolerance', math.pi / 4, 'and within this of its heading, if it has one '
-            '[rad]', low=0.0, high=math.pi, read_only=False,
-            on_change=lambda v: setattr(self._planner, 'goal_yaw_tolerance', v))
+        xy_goal_tolerance = params.declare(
+            'xy_goal_tolerance', defaults.xy_goal_tolerance, 'the robot within this distance '
+            'of the goal has reached it [m] (0: only the target neuron counts)', low=0.0,
+            high=BIG, read_only=False,
+            on_change=lambda v: setattr(self._planner, 'xy_goal_tolerance', v))
+        yaw_goal_tolerance = params.declare(
+            'yaw_goal_tolerance', defaults.yaw_goal_tolerance, 'and within this of its heading, '
+            'if it has one [rad]', low=0.0, high=math.pi, read_only=False,
+            on_change=lambda v: setattr(self._planner, 'yaw_goal_tolerance', v))
         self._odom_timeout = params.declare(
             'odom_timeout', 0.5, 'odometry older than this is stale: empty plan [s]',
             low=0.001, high=BIG, read_only=False,
@@ -111,8 +111,8 @@ class PlannerNode(Node):
             field_params = FieldParams(**model).validate()
             self._planner = core.Planner(
                 field_params, robot_radius=robot_radius, unknown_is_obstacle=unknown,
-                horizon=horizon, goal_tolerance=goal_tolerance,
-                goal_yaw_tolerance=goal_yaw_tolerance, planning_resolution=planning_resolution)
+                horizon=horizon, xy_goal_tolerance=xy_goal_tolerance,
+                yaw_goal_tolerance=yaw_goal_tolerance, planning_resolution=planning_resolution)
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self._odom = None  # (x, y, yaw, monotonic receive time [s])

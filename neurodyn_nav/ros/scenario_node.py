@@ -10,8 +10,9 @@ robot's odometry: boxes added to or removed from the dynamic layer (the whole la
 again), a new goal. ``after_steps`` counts the cells the robot has entered since the start. The
 rules (events, step count, judge) are the headless runner's: :mod:`neurodyn_nav.core.loop`.
 
-It ends when the robot is within ``goal_tolerance`` of the goal (and ``goal_yaw_tolerance`` of its
-heading, if it has one) or the planner reports this goal reached, when the robot collides (it
+It ends when the robot is within ``xy_goal_tolerance`` of the goal (and ``yaw_goal_tolerance`` of
+its heading, if it has one: the planner's rule and value, :func:`neurodyn_nav.core.planner.
+within_goal`) or the planner reports this goal reached, when the robot collides (it
 enters an obstacle cell by its own check or ``collision`` says so) or when it times out
 (``timeout``, or the scenario's ``max_steps``). It then prints a one-line JSON summary
 (``reached``, ``collided``, ``time_s``, ``path_length``, ``goal_distance``, ...) and exits 0 only
@@ -28,6 +29,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as states
+from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.core.world import load_map, MapError, World
 from neurodyn_nav.ros import convert, spin
@@ -54,11 +56,12 @@ class ScenarioDriver(Node):
                               'argument sets it)')
         self._timeout = params.declare('timeout', 600.0, 'give up after this long [s]',
                                        low=0.1, high=BIG)
-        self._tolerance = params.declare('goal_tolerance', 1.0,
+        defaults = packaged_params().run_options  # the planner's and the runner's values
+        self._tolerance = params.declare('xy_goal_tolerance', defaults.xy_goal_tolerance,
                                          'reached within this distance of the goal [m]',
                                          low=0.0, high=BIG)
         self._yaw_tolerance = params.declare(
-            'goal_yaw_tolerance', math.pi / 4,
+            'yaw_goal_tolerance', defaults.yaw_goal_tolerance,
             'and within this of its heading, when it has one [rad]', low=0.0, high=math.pi)
         self._start_tolerance = params.declare(
             'start_tolerance', 0.5, 'the robot counts as placed within this of the start [m]',
