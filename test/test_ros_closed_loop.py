@@ -25,8 +25,10 @@ pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
 
 #: [m] largest distance between the recorded and the reproduced trajectories of the house
 #: (``reproduce`` sends Door L's closing when the new robot has travelled as far as the recorded
-#: one: docs/bags.md; the processes' timing is not replayed).
-REPRODUCE_TOLERANCE = 1.5
+#: one: docs/bags.md; the processes' timing is not replayed). Measured 0.11, 2.0 and 2.0 m: the
+#: reproduced robot turns away from the closed door at the same lattice step as the recorded
+#: one, or one diagonal step (about 2 m) further on.
+REPRODUCE_TOLERANCE = 2.5
 
 
 def run_scenario(name: str, *, timeout: float, bag=None):
@@ -37,7 +39,10 @@ def run_scenario(name: str, *, timeout: float, bag=None):
     if bag is not None:
         processes['record'] = start('record', '-o', bag)
     processes.update(start_stack(spec))
-    driver = start('scenario', path, *(['--ros-args', '-p', f'timeout:={timeout:.1f}']))
+    # with a recorder, the driver places the robot only once the recorder has matched (its one
+    # initial pose and goal are then in the bag: docs/bags.md)
+    wait = ['--wait-for', 'recorder'] if bag is not None else []
+    driver = start('scenario', path, *wait, '--ros-args', '-p', f'timeout:={timeout:.1f}')
     try:
         driver_code, driver_output = driver.wait(timeout=timeout + 30.0), driver.stdout.read()
     finally:
