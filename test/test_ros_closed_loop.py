@@ -90,7 +90,7 @@ def test_house_door_closes(house_run):
 
 
 def test_reproduce_house_run_from_its_bag_inputs(house_run, tmp_path):
-    """``neurodyn-nav reproduce`` on the house bag: same goal, no collision, nearly the same path."""
+    """``neurodyn-nav reproduce`` on the house bag: same goal, no collision, a close path."""
     out = tmp_path / 'reproduced'
     done = subprocess.run(
         executable('neurodyn-nav') + ['reproduce', str(house_run['bag']), '--speed', str(SPEED),
