@@ -8,7 +8,10 @@ from neurodyn_nav.core.world import GridGeometry
 import numpy as np
 import pytest
 
-needs_numba = pytest.mark.skipif(not kernel.numba_available(), reason='numba not installed')
+
+def test_numba_is_installed():
+    """The numba kernel is the default: numba is a dependency (requirements.txt, package.xml)."""
+    assert kernel.numba_available()
 
 
 def _fields(geometry, walls, kernels, **kwargs):
@@ -51,7 +54,7 @@ def test_kernels_agree_while_the_world_changes(dt):
         assert fields['numpy'].settled == fields['logsumexp'].settled
 
 
-@pytest.mark.parametrize('name', ['numpy', pytest.param('numba', marks=needs_numba)])
+@pytest.mark.parametrize('name', ['numpy', 'numba'])
 def test_extended_exponent_never_underflows_on_a_700_hop_corridor(name):
     geometry = GridGeometry(702, 3, 1.0, 0.0, 0.0)
     walls = np.ones((3, 702), dtype=bool)
@@ -69,7 +72,7 @@ def test_extended_exponent_never_underflows_on_a_700_hop_corridor(name):
     assert field.next_location((0, 1, 2)) == (0, 1, 3)
 
 
-@pytest.mark.parametrize('name', ['numpy', 'logsumexp', pytest.param('numba', marks=needs_numba)])
+@pytest.mark.parametrize('name', ['numpy', 'logsumexp', 'numba'])
 def test_work_skipping_is_exact_with_skip_tol_0(name):
     geometry = GridGeometry(40, 30, 1.0, 0.0, 0.0)
     walls = np.zeros((30, 40), dtype=bool)
