@@ -460,6 +460,21 @@ class NeuralField:
             spec['target_k'] = -1 if self._target_heading is None else self._target_heading
         return spec
 
+    def _update_box(self):
+        """
+        Return the cells ``(y0, y1, x0, x1)`` the next update recomputes, or None (nothing moved).
+
+        Last update's changes grown by one motion, clipped to the grid (work skipping); with
+        nothing to recompute the update's statistics are zero.
+        """
+        if self._dirty is None:
+            self.last_delta = 0.0
+            self.last_new_positive = 0
+            return None
+        g, pad = self.geometry, self._pad
+        y0, y1, x0, x1 = self._dirty
+        return max(0, y0 - pad), min(g.ny, y1 + pad), max(0, x0 - pad), min(g.nx, x1 + pad)
+
     def _update_ext(self):
         """
         One update in the extended-exponent representation, over the region that can change.
@@ -467,13 +482,9 @@ class NeuralField:
         The same work skipping as :meth:`_update_log`: only the bounding box of last update's
         changes, grown by one motion, is recomputed.
         """
-        if self._dirty is None:
-            self.last_delta = 0.0
-            self.last_new_positive = 0
+        box = self._update_box()
+        if box is None:
             return
-        g, pad = self.geometry, self._pad
-        y0, y1, x0, x1 = self._dirty
-        box = (max(0, y0 - pad), min(g.ny, y1 + pad), max(0, x0 - pad), min(g.nx, x1 + pad))
         kernel = self.params.kernel
         self._dirty, self.last_delta, self.last_new_positive = ext_kernel.update(
             self._state, self._exponent, box, self._kernel_spec(),
@@ -487,14 +498,11 @@ class NeuralField:
         gets exactly the same result again, so only the bounding box of last update's changes,
         grown by one motion, is recomputed. The result is bit-identical to a full update.
         """
-        if self._dirty is None:
-            self.last_delta = 0.0
-            self.last_new_positive = 0
+        box = self._update_box()
+        if box is None:
             return
-        g, pad = self.geometry, self._pad
-        y0, y1, x0, x1 = self._dirty
-        y0, x0 = max(0, y0 - pad), max(0, x0 - pad)
-        y1, x1 = min(g.ny, y1 + pad), min(g.nx, x1 + pad)
+        pad = self._pad
+        y0, y1, x0, x1 = box
         E = self.params.E
         log_gain = math.log(self._gain)
         log_decay = math.log(self._decay) if self._decay > 0.0 else -math.inf
