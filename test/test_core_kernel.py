@@ -14,6 +14,35 @@ def test_numba_is_installed():
     assert kernel.numba_available()
 
 
+def test_numba_kernel_compiles():
+    """The compiled kernel is there (a kernel that fails to compile must not go unnoticed)."""
+    assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
+
+
+def test_parallel_kernel_gives_the_serial_results_bit_for_bit():
+    """kernel_threads 0 runs the planes on numba's threads: the same bits as one thread."""
+    geometry = GridGeometry(60, 40, 1.0, 0.0, 0.0)  # 57 600 neurons: above PARALLEL_NEURONS
+    assert 24 * 60 * 40 >= kernel.PARALLEL_NEURONS
+    walls = np.zeros((40, 60), dtype=bool)
+    walls[5:30, 20] = walls[20, 30:55] = True
+    fields = [NeuralField(geometry, FieldParams(kernel='numba', kernel_threads=threads,
+                                                skip_tol=0.0), obstacles=walls)
+              for threads in (1, 0)]
+    for step in range(70):
+        for field in fields:
+            if step == 0:
+                field.set_target(50.0, 35.0, 0.0)
+            if step == 35:
+                field.set_obstacles(np.zeros((40, 60), dtype=bool))
+            field.update()
+        serial, parallel = fields
+        assert np.array_equal(serial._state, parallel._state)
+        assert np.array_equal(serial._exponent, parallel._exponent)
+        assert serial.last_delta == parallel.last_delta
+        assert serial.last_new_positive == parallel.last_new_positive
+        assert serial._dirty == parallel._dirty
+
+
 def _fields(geometry, walls, kernels, **kwargs):
     fields = {name: NeuralField(geometry, FieldParams(kernel=name, **kwargs), obstacles=walls)
               for name in kernels}
@@ -48,6 +77,9 @@ def test_kernels_agree_while_the_world_changes(dt):
             assert np.array_equal(fields['numba']._exponent, fields['numpy']._exponent)
             assert fields['numba'].last_delta == fields['numpy'].last_delta
             assert fields['numba']._dirty == fields['numpy']._dirty
+            # the reach, grown by the compiled rule and by numpy
+            assert np.array_equal(fields['numba']._reach, fields['numpy']._reach)
+            assert fields['numba']._reach_growing == fields['numpy']._reach_growing
         log = fields['logsumexp'].activity()
         both = plain != 0
         np.testing.assert_allclose(ext[both], log[both], rtol=1e-9)

@@ -63,12 +63,13 @@ class FieldParams:
     corner_safe: bool = True    # False: the paper's lattice (no check between lattice points)
     reverse_penalty: float = 20.0  # backward weights w/penalty, ascent rho = 1/penalty (1: paper)
     kernel: str = 'auto'        # log domain: auto | numba | numpy | logsumexp (decision 19)
+    kernel_threads: int = 1     # numba kernel: 1 one thread, 0 numba's threads on big updates
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
         'E': (1e-9, 1e12), 'dt': (1e-9, 1e9), 'step_cells': (0.5, 10.0),
         'heading_scale': (1e-3, 1e3), 'settle_tol': (0.0, 1.0),
-        'skip_tol': (0.0, 1e-3), 'reverse_penalty': (1.0, 1e6),
+        'skip_tol': (0.0, 1e-3), 'reverse_penalty': (1.0, 1e6), 'kernel_threads': (0, 1),
     }
 
     def validate(self):
@@ -86,8 +87,10 @@ class FieldParams:
         if self.kernel == 'numba' and not ext_kernel.numba_available():
             raise ValueError("planner parameter kernel='numba' needs numba (pip install numba); "
                              "'auto' runs the numpy kernel without it")
-        if int(self.n_theta) != self.n_theta:
-            raise ValueError(f'planner parameter n_theta must be an integer, got {self.n_theta}')
+        for name in ('n_theta', 'kernel_threads'):
+            if int(getattr(self, name)) != getattr(self, name):
+                raise ValueError(f'planner parameter {name} must be an integer, got '
+                                 f'{getattr(self, name)}')
         for name in ('log_domain', 'corner_safe'):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'planner parameter {name} must be true or false, got '
@@ -160,7 +163,20 @@ class NeuralField:
         # _free[i, iy, ix]: the motion with offset _offsets[i] from (ix, iy) is a connection
         # (corner rule, decision 9); None with corner_safe false (every motion on the map is)
         self._free = (motion_masks(self._obstacles, self._offsets) if p.corner_safe else None)
+        # the numba kernel's padded copies (False / no obstacle in the padding); _free is a view
+        # of _free_padded, so that motion_masks(out=_free) keeps both (corner_safe false: every
+        # motion from a cell on the map)
+        self._free_padded = np.zeros((len(self._offsets),) + padded[1:], dtype=bool)
+        inner = (slice(None), slice(self._pad, self._pad + geometry.ny),
+                 slice(self._pad, self._pad + geometry.nx))
+        if self._free is not None:
+            self._free_padded[inner] = self._free
+            self._free = self._free_padded[inner]
+        else:
+            self._free_padded[inner] = True
+        self._obstacles_padded = np.zeros(padded[1:], dtype=bool)
         self._reach = np.zeros(padded, dtype=bool)  # support of the present target's activity
+        self._reach_next = None  # the compiled growth's second buffer
         self._reach_growing = False
         if obstacles is not None:
             self.set_obstacles(obstacles)
@@ -182,6 +198,8 @@ class NeuralField:
             self._mark_dirty(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
         changed = bool(diff.any())
         self._obstacles = mask.copy()
+        g = self.geometry
+        self._obstacles_padded[self._pad:self._pad + g.ny, self._pad:self._pad + g.nx] = mask
         if changed:
             if self._free is not None:
                 pad = self._pad
@@ -341,6 +359,17 @@ class NeuralField:
         if not self._reach_growing:
             return
         p, g = self._pad, self.geometry
+        compiled = (ext_kernel.numba_kernel() if self._repr == 'ext'
+                    and self.params.kernel in ('auto', 'numba') else None)
+        if compiled is not None:  # the same rule, compiled (tested against the numpy form)
+            spec = self._kernel_spec()
+            if self._reach_next is None:
+                self._reach_next = np.zeros_like(self._reach)
+            self._reach_growing = bool(compiled.grow_reach(
+                self._reach, self._reach_next, p, spec['dx'], spec['dy'], spec['k2'], spec['oi'],
+                spec['nslots'], self._free_padded, self._obstacles_padded))
+            self._reach, self._reach_next = self._reach_next, self._reach
+            return
         old = self._reach
         new = old.copy()
         for k in range(self.n_theta):
@@ -448,11 +477,14 @@ class NeuralField:
                 nslots[k] = len(self._lookup[k])
             spec = self._spec = dict(tables, w=weights, nslots=nslots, pad=self._pad,
                                      decay=self._decay, gain=self._gain, E=float(self.params.E),
-                                     skip_tol=float(self.params.skip_tol))
+                                     skip_tol=float(self.params.skip_tol),
+                                     threads=int(self.params.kernel_threads))
         use_free = self._free is not None
         spec['free'] = self._free if use_free else np.ones((1, 1, 1), dtype=bool)
         spec['use_free'] = use_free
         spec['obstacles'] = self._obstacles
+        spec['free_padded'] = self._free_padded
+        spec['obstacles_padded'] = self._obstacles_padded
         if self._target_cell is None:
             spec['target_k'], spec['tx'], spec['ty'] = -2, 0, 0
         else:

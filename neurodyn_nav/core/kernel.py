@@ -16,8 +16,9 @@ wherever float64 suffices, and it cannot underflow: far from the target only the
 negative. No ``exp``/``log`` per term, unlike the log-sum-exp form; the common case is a plain
 stencil with a factor 1 or ``2**+-64`` per term.
 
-:func:`update` runs the numba kernel when it is compiled and the numpy twin otherwise; both do the
-same floating-point operations in the same order and give identical results (tested). numba is
+:func:`update` runs the numba kernel (:mod:`neurodyn_nav.core.kernel_numba`) when it is compiled
+and the numpy twin otherwise; both do the same floating-point operations in the same order and
+give identical results (tested). numba is
 optional: :func:`start_compile` compiles (or loads from numba's cache) in a background thread so
 that the compile stays out of a node's cold start; until it is ready the numpy twin runs.
 """
@@ -31,6 +32,10 @@ import numpy as np
 ZERO_EXP = -(1 << 30)
 
 _lock = threading.Lock()
+_parallel_lock = threading.Lock()
+#: A box of at least this many neurons runs on numba's threads (``kernel_threads`` 0); a smaller
+#: one costs more in the launch than it gains.
+PARALLEL_NEURONS = 50_000
 _ready = threading.Event()
 _thread = None
 _numba_kernel = None
@@ -69,171 +74,49 @@ def numba_error():
 def _compile():
     global _numba_kernel, _numba_error
     try:
-        import numba
-        kernel = numba.njit(cache=True, nogil=True, error_model='numpy')(_kernel_python)
+        from neurodyn_nav.core import kernel_numba
         spec = _dummy_spec()
-        m = np.zeros((4, 3, 3))
-        e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
-        kernel(m, e, *spec)  # compile (or load from the cache) now, not on the first update
-        _numba_kernel = kernel
+        for kernel in (kernel_numba.update_serial, kernel_numba.update_parallel):
+            m = np.zeros((4, 3, 3))
+            e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
+            # compile (or load from numba's cache) now, not on the first update
+            kernel(m, e, *spec, *_workspace(4, 9))
+        reach = np.zeros((4, 3, 3), dtype=np.bool_)
+        kernel_numba.grow_reach(reach, reach.copy(), *spec[:1], *spec[5:8], spec[9], spec[10],
+                                *spec[11:13])
+        _numba_kernel = kernel_numba
     except Exception as error:  # numba missing or unusable: the numpy twin runs
         _numba_error = f'{type(error).__name__}: {error}'
     finally:
         _ready.set()
 
 
+def _workspace(n_theta, size, spec=None):
+    """
+    Return the numba kernel's scratch arrays: new planes ``[k, flat padded index]``, statistics.
+
+    Sized for the whole padded grid once and kept in ``spec``, so that an update allocates no
+    plane.
+    """
+    work = spec.get('_work') if spec is not None else None
+    if work is None or work[0].shape != (n_theta, size):
+        work = (np.empty((n_theta, size)), np.empty((n_theta, size), dtype=np.int32),
+                np.empty((n_theta, 8)))
+        if spec is not None:
+            spec['_work'] = work
+    return work
+
+
 def _dummy_spec():
     one = np.zeros((4, 1), dtype=np.int64)
     return (1, 0, 1, 0, 1, one, one, one, np.ones((4, 1)), one, np.ones(4, dtype=np.int64),
-            np.ones((1, 1, 1), dtype=np.bool_), False, np.zeros((1, 1), dtype=np.bool_),
+            np.zeros((1, 3, 3), dtype=np.bool_), np.zeros((3, 3), dtype=np.bool_),
             -2, 0, 0, 0.5, 0.05, 100.0, 0.0, 1.0, 1.0, np.zeros(2), np.zeros(6, dtype=np.int64))
 
 
 TWO64 = math.ldexp(1.0, 64)
 INV64 = math.ldexp(1.0, -64)
 NAN = math.nan
-
-
-def _kernel_python(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
-                   obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
-                   counts):
-    """
-    One Jacobi update of cells ``[y0:y1, x0:x1]`` (all headings), in place; numba compiles it.
-
-    Row by row, motion by motion (contiguous rows, as a plain stencil): every term is scaled
-    relative to the neuron's own exponent block, which is exact when each neighbour's block is
-    the same or one block away (a factor 1 or ``2**+-64``). Other neurons (a new activity front,
-    zero activity, an input far from the neuron's block, a result outside the next blocks) are
-    recomputed by the general rule of :func:`_numpy_update`. ``ratios`` gets (largest, smallest)
-    ``x_new / x_old`` over neurons positive before and after; ``counts`` gets (new positives,
-    moved, my0, my1, mx0, mx1), the box of the neurons that moved.
-    """
-    n_theta = m.shape[0]
-    h, w = y1 - y0, x1 - x0
-    out_m = np.empty((n_theta, h, w))
-    out_e = np.empty((n_theta, h, w), dtype=np.int32)
-    lateral = np.empty(w)
-    slow = np.empty(w, dtype=np.bool_)
-    rmax, rmin = -1.0, math.inf
-    new_positive, moved = 0, 0
-    my0, my1, mx0, mx1 = y1, y0, x1, x0
-    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
-    for k in range(n_theta):
-        ns = nslots[k]
-        targeted = target_k == -1 or target_k == k
-        for iy in range(y0, y1):
-            py = iy + pad
-            for c in range(w):
-                lateral[c] = 0.0
-                slow[c] = m[k, py, x0 + c + pad] == 0.0
-            for s in range(ns):
-                k2, dx, dy, oi, weight = k2s[k, s], dxs[k, s], dys[k, s], ois[k, s], ws[k, s]
-                for c in range(w):
-                    px = x0 + c + pad
-                    mj = m[k2, py + dy, px + dx]
-                    d = e[k2, py + dy, px + dx] - e[k, py, px]
-                    # a neighbour two or more blocks away makes the sum NaN: the general rule
-                    f = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else NAN))
-                    if mj > 0.0 and (not use_free or free[oi, iy, x0 + c]):
-                        lateral[c] += (weight * mj) * f
-            # the common case, branch-free over the row: factor 1 or 2**+-64 per term
-            for c in range(w):
-                ix = x0 + c
-                px = ix + pad
-                mi, ei = m[k, py, px], e[k, py, px]
-                d = e_block - ei
-                fe_in = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
-                is_target = targeted and iy == ty and ix == tx
-                is_obstacle = obstacles[iy, ix]
-                total = lateral[c]
-                total = total + E * fe_in if is_target else total
-                total = total - E * fe_in if is_obstacle else total
-                value = decay * mi + gain * total if decay > 0.0 else gain * total
-                size = abs(value)
-                up = INV64 <= size < 1.0
-                down = TWO64 <= size < TWO64 * TWO64
-                nm = value * TWO64 if up else (value * INV64 if down else value)
-                ne = ei - 64 if up else (ei + 64 if down else ei)
-                out_m[k, iy - y0, c] = nm
-                out_e[k, iy - y0, c] = ne
-                slow[c] = slow[c] or ((is_target or is_obstacle) and fe_in == 0.0) or not (
-                    up or down or 1.0 <= size < TWO64)
-            for c in range(w):
-                if not slow[c]:
-                    continue
-                ix = x0 + c
-                px = ix + pad
-                mi, ei = m[k, py, px], e[k, py, px]
-                is_target = targeted and iy == ty and ix == tx
-                is_obstacle = obstacles[iy, ix]
-                nm, ne = 0.0, ZERO_EXP
-                # the general rule: reference = the largest block among the terms
-                ref = ZERO_EXP
-                if decay > 0.0 and mi != 0.0:
-                    ref = ei
-                if (is_target or is_obstacle) and e_block > ref:
-                    ref = e_block
-                for s in range(ns):
-                    if use_free and not free[ois[k, s], iy, ix]:
-                        continue
-                    jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
-                    if m[jk, jy, jx] > 0.0 and e[jk, jy, jx] > ref:
-                        ref = e[jk, jy, jx]
-                if ref != ZERO_EXP:
-                    total = 0.0
-                    for s in range(ns):
-                        if use_free and not free[ois[k, s], iy, ix]:
-                            continue
-                        jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
-                        if m[jk, jy, jx] > 0.0:
-                            total += math.ldexp(ws[k, s] * m[jk, jy, jx], e[jk, jy, jx] - ref)
-                    if is_target:
-                        total += math.ldexp(E, e_block - ref)
-                    if is_obstacle:
-                        total -= math.ldexp(E, e_block - ref)
-                    if decay > 0.0:
-                        value = decay * math.ldexp(mi, ei - ref) + gain * total
-                    else:
-                        value = gain * total
-                    if value != 0.0:
-                        nm, fe = math.frexp(value)
-                        b = 64 * ((fe - 1) // 64)
-                        nm, ne = math.ldexp(value, -b), ref + b
-                out_m[k, iy - y0, c] = nm
-                out_e[k, iy - y0, c] = ne
-            # bookkeeping, branch-free reductions over the row
-            row_moved = False
-            for c in range(w):
-                ix = x0 + c
-                px = ix + pad
-                mi, ei = m[k, py, px], e[k, py, px]
-                nm, ne = out_m[k, iy - y0, c], out_e[k, iy - y0, c]
-                differ = nm != mi or ne != ei
-                new_positive += 1 if differ and nm > 0.0 and not mi > 0.0 else 0
-                same_sign = (nm > 0.0 and mi > 0.0) or (nm < 0.0 and mi < 0.0)
-                d = ne - ei
-                q = nm / mi if same_sign else 0.0
-                ratio = q if d == 0 else (q * TWO64 if d == 64 else (
-                    q * INV64 if d == -64 else (math.inf if d > 0 else 0.0)))
-                both = differ and nm > 0.0 and mi > 0.0
-                rmax = max(rmax, ratio if both else -1.0)
-                rmin = min(rmin, ratio if both else math.inf)
-                quiet = skip_tol > 0.0 and same_sign and lo <= ratio <= hi
-                hit = differ and not quiet
-                moved += 1 if hit else 0
-                mx0 = min(mx0, ix if hit else x1)
-                mx1 = max(mx1, ix + 1 if hit else x0)
-                row_moved = row_moved or hit
-            if row_moved:
-                my0, my1 = min(my0, iy), max(my1, iy + 1)
-    for k in range(n_theta):
-        for iy in range(h):
-            for ix in range(w):
-                m[k, pad + y0 + iy, pad + x0 + ix] = out_m[k, iy, ix]
-                e[k, pad + y0 + iy, pad + x0 + ix] = out_e[k, iy, ix]
-    ratios[0], ratios[1] = rmax, rmin
-    counts[0], counts[1] = new_positive, moved
-    counts[2], counts[3], counts[4], counts[5] = my0, my1, mx0, mx1
 
 
 def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
@@ -340,10 +223,24 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
             spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'], spec['E'],
             skip_tol, lo, hi, ratios, counts)
     kernel = numba_kernel(wait=wait) if use_numba else None
-    if kernel is not None:
-        kernel(*args)
-    else:
+    if kernel is None:
         _numpy_update(*args)
+    else:
+        n_theta, pad = m.shape[0], spec['pad']
+        work = _workspace(n_theta, m.shape[1] * m.shape[2], spec)
+        args = (m, e, pad, y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
+                spec['oi'], spec['nslots'], spec['free_padded'], spec['obstacles_padded'],
+                spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'],
+                spec['E'], skip_tol, lo, hi, ratios, counts) + work
+        if (spec.get('threads', 1) != 1 and n_theta * (y1 - y0) * (x1 - x0) >= PARALLEL_NEURONS
+                and _parallel_lock.acquire(blocking=False)):
+            # numba's workqueue layer takes one launch at a time: a second thread runs serially
+            try:
+                kernel.update_parallel(*args)
+            finally:
+                _parallel_lock.release()
+        else:
+            kernel.update_serial(*args)
     rmax, rmin = float(ratios[0]), float(ratios[1])
     delta = 0.0
     if rmax > 0.0:

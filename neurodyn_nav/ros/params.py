@@ -138,6 +138,7 @@ FIELD_DESCRIPTIONS = {
                   '300 hops from the target)',
     'settle_tol': 'largest change of ln(activity) that counts as settled',
     'skip_tol': 'a change of ln(activity) below this does not wake neighbours',
+    'kernel_threads': 'numba kernel threads: 1 one thread, 0 numba threads on big updates',
 }
 
 

@@ -1,0 +1,320 @@
+"""
+The numba kernel of the extended-exponent update (imported in a background thread, decision 19).
+
+:mod:`neurodyn_nav.core.kernel` holds the representation, the numpy twin and the dispatch; this
+module is its compiled twin: the same floating-point operations in the same order, so that both
+give identical results (tested). Importing numba takes about 1.7 s, so nothing imports this
+module but :func:`neurodyn_nav.core.kernel.start_compile`'s thread.
+
+Each heading plane is one task (:func:`plane`): motion by motion, as a plain stencil over
+contiguous memory (the padded plane flattened: a box as wide as the grid is one run, the padding
+columns between its rows computed as zeros; a narrower box row by row). Every term is scaled
+relative to the neuron's own exponent block, which is exact when the neighbour's block is the
+same or next (a factor 1 or ``2**+-64``, branch-free); the other neurons of the run (a new
+front, an input far from the neuron's block, a result outside the next blocks) are recomputed by
+the general rule of the numpy twin (:func:`general_rule`). The statistics are reduced per run;
+the ratios, positive, as int64 bit patterns (which order as the floats do, and vectorize), and
+booleans are read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel`
+on numba's threads (``prange``); both write the planes' results only after every plane has read
+the old state (a Jacobi update). :func:`grow_reach` is the field's reach rule (decision 7).
+"""
+
+import math
+
+import numba
+from numba import prange
+import numpy as np
+
+ZERO_EXP = -(1 << 30)  # as neurodyn_nav.core.kernel.ZERO_EXP (not imported: no cycle)
+TWO64 = math.ldexp(1.0, 64)
+INV64 = math.ldexp(1.0, -64)
+
+J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
+
+
+@numba.njit(**J)
+def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_target,
+                 is_obstacle, decay, gain, E, e_block):
+    """Return ``(m, e)`` of neuron (k, iy, ix), every term relative to the largest block."""
+    py, px = iy + pad, ix + pad
+    mi, ei = m[k, py, px], e[k, py, px]
+    nm, ne = 0.0, ZERO_EXP
+    ref = ZERO_EXP
+    if decay > 0.0 and mi != 0.0:
+        ref = ei
+    if (is_target or is_obstacle) and e_block > ref:
+        ref = e_block
+    for s in range(ns):
+        if not free[ois[k, s], py, px]:
+            continue
+        jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
+        if m[jk, jy, jx] > 0.0 and e[jk, jy, jx] > ref:
+            ref = e[jk, jy, jx]
+    if ref != ZERO_EXP:
+        total = 0.0
+        for s in range(ns):
+            if not free[ois[k, s], py, px]:
+                continue
+            jk, jy, jx = k2s[k, s], py + dys[k, s], px + dxs[k, s]
+            if m[jk, jy, jx] > 0.0:
+                total += math.ldexp(ws[k, s] * m[jk, jy, jx], e[jk, jy, jx] - ref)
+        if is_target:
+            total += math.ldexp(E, e_block - ref)
+        if is_obstacle:
+            total -= math.ldexp(E, e_block - ref)
+        if decay > 0.0:
+            value = decay * math.ldexp(mi, ei - ref) + gain * total
+        else:
+            value = gain * total
+        if value != 0.0:
+            nm, fe = math.frexp(value)
+            b = 64 * ((fe - 1) // 64)
+            nm, ne = math.ldexp(value, -b), ref + b
+    return nm, ne
+
+
+@numba.njit(**J)
+def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
+          target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats):
+    """
+    Compute the new values of plane ``k`` over the box into ``out_m[k]``, ``out_e[k]``.
+
+    ``m``, ``e``, ``free`` (per offset) and ``obstacles`` are padded; ``out_*[k]`` is indexed as
+    the flattened padded plane. ``stats[k]`` gets (largest and smallest ratio, new positives,
+    moved, moved box y0, y1, x0, x1).
+    """
+    n_theta, hp, wp = m.shape
+    nx = wp - 2 * pad
+    mf = m.reshape((n_theta, hp * wp))
+    ef = e.reshape((n_theta, hp * wp))
+    ff = free.reshape((free.shape[0], hp * wp)).view(np.uint8)  # booleans as bytes: vectorized
+    of = obstacles.reshape(hp * wp).view(np.uint8)
+    full = x0 == 0 and x1 == nx
+    n_seg = 1 if full else y1 - y0
+    size = (y1 - y0) * wp if full else x1 - x0
+    lateral = np.empty(size)
+    bad = np.empty(size, dtype=np.uint8)
+    slow_at = np.empty(size, dtype=np.uint8)
+    hit_at = np.empty(size, dtype=np.uint8)
+    rhi = np.empty(size)
+    rlo = np.empty(size)
+    ihi = rhi.view(np.int64)
+    ilo = rlo.view(np.int64)
+    ihi_max = np.int64(0)  # ratios are > 0: their bit patterns order as they do
+    ilo_min = np.int64(0x7FF0000000000000)  # inf
+    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
+    rmax, rmin = -1.0, math.inf
+    new_positive, moved = 0, 0
+    my0, my1, mx0, mx1 = y1, y0, x1, x0
+    ns = nslots[k]
+    target_i = (ty + pad) * wp + tx + pad if (target_k == -1 or target_k == k) else -1
+    mk, ek, omk, oek = mf[k], ef[k], out_m[k], out_e[k]
+    for g in range(n_seg):
+        ry0 = y0 if full else y0 + g  # rows of this run
+        ry1 = y1 if full else ry0 + 1
+        i0 = (ry0 + pad) * wp + x0 + pad
+        length = (ry1 - 1 + pad) * wp + x1 + pad - i0
+        for c in range(length):
+            lateral[c] = 0.0
+            bad[c] = 0
+        ei_run = ek[i0:i0 + length]
+        mi_run = mk[i0:i0 + length]
+        for s in range(ns):
+            k2, oi, weight = k2s[k, s], ois[k, s], ws[k, s]
+            j0 = i0 + dys[k, s] * wp + dxs[k, s]
+            src = mf[k2, j0:j0 + length]
+            srce = ef[k2, j0:j0 + length]
+            fr = ff[oi, i0:i0 + length]
+            for c in range(length):
+                mj = src[c]
+                d = srce[c] - ei_run[c]
+                ok = np.uint8(mj > 0.0) & fr[c]
+                f = 1.0 if d == 0 else (TWO64 if d == 64 else INV64)
+                lateral[c] += (weight * mj) * f if ok else 0.0
+                bad[c] |= ok & np.uint8((d != 0) & (d != 64) & (d != -64))
+        obst = of[i0:i0 + length]
+        target_c = target_i - i0
+        any_slow = False
+        for c in range(length):
+            mi, ei = mi_run[c], ei_run[c]
+            d = e_block - ei
+            fe_in = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
+            is_target = c == target_c
+            is_obstacle = obst[c] != 0
+            total = lateral[c]
+            total = total + E * fe_in if is_target else total
+            total = total - E * fe_in if is_obstacle else total
+            value = decay * mi + gain * total
+            size_ = abs(value)
+            up = (INV64 <= size_) & (size_ < 1.0)
+            down = (TWO64 <= size_) & (size_ < TWO64 * TWO64)
+            nm = value * TWO64 if up else (value * INV64 if down else value)
+            ne = ei - 64 if up else (ei + 64 if down else ei)
+            zero = (value == 0.0) & (mi == 0.0)
+            ne = ZERO_EXP if zero else ne
+            slow = (bad[c] != 0) | (((is_target | is_obstacle) & (fe_in == 0.0)) | ~(
+                zero | up | down | ((1.0 <= size_) & (size_ < TWO64))) | ((mi == 0.0) & ~zero))
+            omk[i0 + c] = nm
+            oek[i0 + c] = ne
+            slow_at[c] = np.uint8(slow)
+            any_slow = any_slow | slow
+        seg_moved = 0
+        for c in range(length):  # the statistics of the fast neurons
+            mi, ei = mi_run[c], ei_run[c]
+            nm, ne = omk[i0 + c], oek[i0 + c]
+            fast = slow_at[c] == 0
+            differ = (nm != mi) | (ne != ei)
+            pos_new = nm > 0.0
+            pos_old = mi > 0.0
+            new_positive += np.int64(differ & pos_new & (not pos_old) & fast)
+            dd = ne - ei  # 0 or +-64 for a fast neuron that is not zero
+            scale = (1.0 if dd == 0 else TWO64) if dd >= 0 else INV64
+            ratio = (nm * scale) / mi  # x_new / x_old: > 0 where the sign is kept
+            both = differ & pos_new & pos_old & fast
+            rhi[c] = ratio if both else 0.0
+            rlo[c] = ratio if both else math.inf
+            quiet = (skip_tol > 0.0) & (ratio > 0.0) & (lo <= ratio) & (ratio <= hi) & (
+                (dd == 0) | (dd == 64) | (dd == -64))
+            hit = differ & (not quiet) & fast
+            hit_at[c] = np.uint8(hit)
+            seg_moved += np.int64(hit)
+        for c in range(length):
+            ihi_max = max(ihi_max, ihi[c])
+            ilo_min = min(ilo_min, ilo[c])
+        if any_slow:  # the general rule, neuron by neuron (it reads only the old state)
+            for c in range(length):
+                if slow_at[c] == 0:
+                    continue
+                i = i0 + c
+                iy, ix = i // wp - pad, i % wp - pad
+                mi, ei = mi_run[c], ei_run[c]
+                nm, ne = general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free,
+                                      c == target_c, obst[c] != 0, decay, gain, E, e_block)
+                omk[i] = nm
+                oek[i] = ne
+                differ = nm != mi or ne != ei
+                new_positive += 1 if differ and nm > 0.0 and not mi > 0.0 else 0
+                same_sign = (nm > 0.0 and mi > 0.0) or (nm < 0.0 and mi < 0.0)
+                dd = ne - ei
+                q = nm / mi if same_sign else 0.0
+                ratio = q if dd == 0 else (q * TWO64 if dd == 64 else (
+                    q * INV64 if dd == -64 else (math.inf if dd > 0 else 0.0)))
+                if differ and nm > 0.0 and mi > 0.0:
+                    rmax = max(rmax, ratio)
+                    rmin = min(rmin, ratio)
+                quiet = skip_tol > 0.0 and same_sign and lo <= ratio <= hi
+                hit = differ and not quiet
+                hit_at[c] = np.uint8(hit)
+                seg_moved += 1 if hit else 0
+        if seg_moved:  # the box of the neurons that moved, row by row
+            moved += seg_moved
+            for r in range(ry0, ry1):
+                c0 = (r + pad) * wp + x0 + pad - i0
+                first = -1
+                for c in range(x1 - x0):
+                    if hit_at[c0 + c] != 0:
+                        first = c
+                        break
+                if first < 0:
+                    continue
+                last = first
+                for c in range(x1 - x0 - 1, first, -1):
+                    if hit_at[c0 + c] != 0:
+                        last = c
+                        break
+                my0, my1 = min(my0, r), max(my1, r + 1)
+                mx0, mx1 = min(mx0, x0 + first), max(mx1, x0 + last + 1)
+    if size > 0:
+        ihi[0] = ihi_max
+        ilo[0] = ilo_min
+        if ihi_max > 0:
+            rmax = max(rmax, rhi[0])
+        rmin = min(rmin, rlo[0])
+    stats[k, 0], stats[k, 1] = rmax, rmin
+    stats[k, 2], stats[k, 3] = new_positive, moved
+    stats[k, 4], stats[k, 5], stats[k, 6], stats[k, 7] = my0, my1, mx0, mx1
+
+
+@numba.njit(**J)
+def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats):
+    """Write the planes' results into the state and reduce their statistics."""
+    n_theta, hp, wp = m.shape
+    mf = m.reshape((n_theta, hp * wp))
+    ef = e.reshape((n_theta, hp * wp))
+    for k in range(n_theta):
+        for iy in range(y0, y1):
+            i0 = (iy + pad) * wp + x0 + pad
+            for i in range(i0, i0 + x1 - x0):
+                mf[k, i] = out_m[k, i]
+                ef[k, i] = out_e[k, i]
+    rmax, rmin = -1.0, math.inf
+    new_positive, moved = 0, 0
+    my0, my1, mx0, mx1 = y1, y0, x1, x0
+    for k in range(n_theta):
+        rmax = max(rmax, stats[k, 0])
+        rmin = min(rmin, stats[k, 1])
+        new_positive += int(stats[k, 2])
+        moved += int(stats[k, 3])
+        my0, my1 = min(my0, int(stats[k, 4])), max(my1, int(stats[k, 5]))
+        mx0, mx1 = min(mx0, int(stats[k, 6])), max(mx1, int(stats[k, 7]))
+    ratios[0], ratios[1] = rmax, rmin
+    counts[0], counts[1] = new_positive, moved
+    counts[2], counts[3], counts[4], counts[5] = my0, my1, mx0, mx1
+
+
+@numba.njit(**J)
+def update_serial(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
+                  target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios, counts, out_m,
+                  out_e, stats):
+    """One update, the heading planes in turn (see the module's docstring)."""
+    for k in range(m.shape[0]):
+        plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
+              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats)
+    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
+
+
+@numba.njit(parallel=True, **J)
+def update_parallel(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free,
+                    obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
+                    counts, out_m, out_e, stats):
+    """One update, the heading planes on numba's threads; the same results as update_serial."""
+    for k in prange(m.shape[0]):
+        plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
+              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats)
+    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
+
+
+@numba.njit(**J)
+def grow_reach(old, new, pad, dxs, dys, k2s, ois, nslots, free, obstacles):
+    """
+    Write into ``new`` the reach ``old`` grown by one hop; return True when it grew.
+
+    As ``NeuralField._grow_reach``: a free neuron joins when a neighbour over a connected motion
+    is in the reach; obstacle cells never do. All arrays are padded; the padding stays False.
+    The booleans are read as bytes (bitwise, vectorized).
+    """
+    n_theta, hp, wp = old.shape
+    of = old.reshape((n_theta, hp * wp)).view(np.uint8)
+    nf = new.reshape((n_theta, hp * wp)).view(np.uint8)
+    ff = free.reshape((free.shape[0], hp * wp)).view(np.uint8)
+    ob = obstacles.reshape(hp * wp).view(np.uint8)
+    i0 = pad * wp + pad
+    length = (hp - 2 * pad - 1) * wp + wp - 2 * pad  # first to last interior cell, flattened
+    acc = np.empty(length, np.uint8)
+    changed = 0
+    for k in range(n_theta):
+        own = of[k, i0:i0 + length]
+        for c in range(length):
+            acc[c] = own[c]
+        for s in range(nslots[k]):
+            j0 = i0 + dys[k, s] * wp + dxs[k, s]
+            src = of[k2s[k, s], j0:j0 + length]
+            fr = ff[ois[k, s], i0:i0 + length]
+            for c in range(length):
+                acc[c] |= src[c] & fr[c]
+        out = nf[k, i0:i0 + length]
+        for c in range(length):
+            value = acc[c] & (ob[i0 + c] ^ np.uint8(1))
+            out[c] = value
+            changed += np.int64(value != own[c])
+    return changed > 0
