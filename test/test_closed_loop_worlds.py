@@ -76,7 +76,8 @@ def test_the_back_up_recovery_ends_a_k_turn_livelock(monkeypatch, tmp_path):
     Without the cusp rule (decision 5) the car hunts a K-turn near the goal of rooms seed 6.
 
     The progress check (0.5 m in 10 s) fires, the car backs up 1 m and replans from where it
-    stands (decision 4), and it reaches the goal.
+    stands (decision 4), and it reaches the goal. Run at the planner cycle of 4 Hz, where the
+    old rule's hunt was found (at the default 20 Hz the old rule fails otherwise).
     """
     from neurodyn_nav.core import planner as core_planner
     original = core_planner.Planner.__init__
@@ -90,6 +91,7 @@ def test_the_back_up_recovery_ends_a_k_turn_livelock(monkeypatch, tmp_path):
     world, optima = suite.make_world(6, size=SIZE, field_params=params.field)
     options = params.run_options
     options.tracking = 'neural'
+    options.cycle_period = 0.25  # [s]
     options.max_time = 3.0 * optima['start'] + 60.0
     result = run(_scenario_without_radius(world, tmp_path), field_params=params.field,
                  options=options, tracking_params=params.tracking, car_params=params.car)

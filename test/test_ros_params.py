@@ -190,7 +190,14 @@ def test_the_file_holds_the_core_defaults():
     planner = spec['neural_field_planner']
     assert params.run_options.robot_radius == planner['robot_radius']
     for name in RUNNER_FROM_PLANNER:  # the runner's own defaults agree with the file
-        if name not in ('robot_radius', 'planning_resolution'):  # None in RunOptions: the file's
+        if name in ('robot_radius', 'planning_resolution'):  # None in RunOptions: the file's
+            continue
+        if name == 'update_rate':  # the runner's cycle is the node's: 1 / update_rate [s]
+            assert RunOptions().cycle_period == pytest.approx(1.0 / planner[name])
+            assert params.run_options.cycle_period == pytest.approx(1.0 / planner[name])
+        elif name == 'updates_per_cycle':
+            assert RunOptions().cycle_updates == params.run_options.cycle_updates == planner[name]
+        else:
             assert getattr(RunOptions(), name) == planner[name], name
             assert getattr(params.run_options, name) == planner[name], name
 

@@ -55,7 +55,9 @@ FIELD_NAMES = {_FIELD_RENAMES.get(f.name, f.name): f.name for f in fields(FieldP
 #: Parameters of the planner's section that the headless runner takes into its RunOptions.
 RUNNER_FROM_PLANNER = ('robot_radius', 'xy_goal_tolerance', 'yaw_goal_tolerance', 'horizon',
                        'required_movement_radius', 'movement_time_allowance',
-                       'planning_resolution')
+                       'planning_resolution', 'update_rate', 'updates_per_cycle')
+#: Of those, the ones the runner names differently: its cycle is the node's (issue 9).
+_RUNNER_RENAMES = {'update_rate': 'cycle_period', 'updates_per_cycle': 'cycle_updates'}
 
 #: Renamed parameters (issue 13: Nav2's names, one meaning each): an old name in any section is
 #: an error that names the new one, never silently accepted or ignored.
@@ -208,7 +210,14 @@ def load_params(path=None):
     except (TypeError, ValueError) as error:
         raise ValueError(f'{path}: {error}') from None
     for name, value in runner_values.items():
-        setattr(params.run_options, name, float(value) if name != 'horizon' else value)
+        if name == 'update_rate':  # [Hz] -> the runner's cycle [s]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+                raise ValueError(f'{path}: neural_field_planner: update_rate must be > 0 [Hz], '
+                                 f'got {value!r}')
+            value = 1.0 / float(value)
+        elif name not in ('horizon', 'updates_per_cycle'):
+            value = float(value)
+        setattr(params.run_options, _RUNNER_RENAMES.get(name, name), value)
     runner = _section(spec, 'headless_runner', path)
     option_names = {f.name for f in fields(RunOptions)}
     for name, value in runner.items():

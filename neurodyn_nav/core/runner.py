@@ -38,8 +38,10 @@ class RunOptions:
     max_updates: int = 0         # network updates before giving up (0: 20 * (nx + ny) + steps)
     horizon: int = 12            # rollout length handed to the controller [steps]
     control_dt: float = 0.01     # controller and car integration step [s]
-    cycle_updates: int = 1       # network updates per planner cycle (closed loop)
-    cycle_period: float = 0.25   # planner cycle [s] (closed loop)
+    cycle_updates: int = 1       # network updates per planner cycle (closed loop; the planner
+    #                              node's updates_per_cycle)
+    cycle_period: float = 0.05   # planner cycle [s] (closed loop): the planner node's, 1 /
+    #                              update_rate (20 Hz in config/neurodyn_nav.yaml)
     max_time: float = 0.0        # simulated time limit [s] (closed loop; 0: from max_updates)
     xy_goal_tolerance: float = 0.75  # [m] closed loop: the car within this of the goal position
     yaw_goal_tolerance: float = math.pi / 4  # [rad] and within this of its heading (if it has one)
