@@ -55,6 +55,7 @@ KERNEL_GRIDS = ((50, 30), (90, 90), (200, 200), (400, 400))
 #: Update forms timed in the kernel table: (label, FieldParams keywords).
 KERNEL_FORMS = (
     ('ext numba', {'kernel': 'numba'}),
+    ('ext numba threaded', {'kernel': 'numba', 'kernel_threads': 0}),
     ('ext numpy', {'kernel': 'numpy'}),
     ('log-sum-exp', {'kernel': 'logsumexp'}),
     ('plain (underflows)', {'log_domain': False}),
@@ -70,6 +71,23 @@ def _landscape(field):
     k = np.arange(field.n_theta)[:, None, None]
     log_x = math.log(field.params.E) - 2.3 * hops[None] - 0.1 * (k % 7)
     field.set_log_activity(log_x)
+
+
+def _settled_log_activity(geometry):
+    """
+    Return ln(x) of the field over ``geometry``, run from :func:`_landscape` to its fixed point.
+
+    Every form is timed from this state: the steady cost of a full update, not the transient of
+    the first updates after an artificial landscape (renormalisations, the general rule).
+    """
+    field = NeuralField(geometry, FieldParams())
+    field.set_target(geometry.nx * 0.8, geometry.ny * 0.8)
+    _landscape(field)
+    for _ in range(min(2 * (geometry.nx + geometry.ny), 400)):  # past the transient
+        field.update()
+        if field.settled:
+            break
+    return field.log_activity()
 
 
 def csr_weights(field):
@@ -106,9 +124,9 @@ def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
     """
     Time one full update of every update form and the CSR reference per grid [ms].
 
-    Every form starts from the same landscape (all free neurons positive, as after settling),
-    is given ``touch()`` (every neuron recomputed) and timed over ``repeats`` updates; the best
-    time counts (the machine is shared). The CSR reference is ``a x + g (W max(x, 0) + I)``
+    Every form starts from the same settled landscape (:func:`_settled_log_activity`: every free
+    neuron positive), is given ``touch()`` (every neuron recomputed) and timed over ``repeats``
+    updates; the best time counts (the machine is shared). The CSR reference is ``a x + g (W max(x, 0) + I)``
     with ``W`` the same weights (corner masks, reverse penalty) in CSR form.
     """
     from neurodyn_nav.core import kernel
@@ -122,13 +140,14 @@ def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
     for nx, ny in grids:
         geometry = GridGeometry(nx, ny, 1.0, 0.0, 0.0)
         row = {'grid': f'{nx} x {ny} x 24', 'neurons': nx * ny * 24}
+        settled = _settled_log_activity(geometry)
         for label, keywords in KERNEL_FORMS:
-            if label == 'ext numba' and kernel.numba_kernel() is None:
+            if label.startswith('ext numba') and kernel.numba_kernel() is None:
                 row[label] = None
                 continue
             field = NeuralField(geometry, FieldParams(**keywords))
             field.set_target(nx * 0.8, ny * 0.8)
-            _landscape(field)
+            field.set_log_activity(settled)
 
             def full():
                 field.touch()
@@ -189,7 +208,9 @@ def kernel_section(results):
     labels = results['labels']
     lines = ['## Kernel: one full update', '',
              'Every neuron recomputed (`touch()` then `update()`), best of 5, from the same '
-             'landscape (all free neurons positive), on an obstacle-free grid with the default '
+             'settled landscape (every free neuron positive, the fixed point of the field: the '
+             'steady cost, not the transient after an artificial start), on an obstacle-free '
+             'grid with the default '
              'corner masks and reverse penalty. The CSR product is the plain update '
              '`a x + g (W max(x, 0) + I)` with scipy.sparse over the same weights; the state '
              'copy is a numpy copy of 16 bytes per neuron. Measured in one process by '

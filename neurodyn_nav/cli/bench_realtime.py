@@ -367,11 +367,14 @@ def headline_section(out):
                      f'{topics["reaction_median_ms"]:.1f} ms / {topics["reaction_worst_ms"]:.1f}'
                      f' ms ({len(topics["reaction_ms"])} trials, 99th percentile '
                      f'{topics["reaction_p99_ms"]:.1f} ms)'))
-    for row in out.get('kernels', {}).get('rows', []):
-        if row['grid'].startswith('90 x 90') and row.get(label) and row.get('CSR product'):
-            rows.append((f'full update 90 x 90 x 24, default kernel ({label}) against CSR',
-                         '<= 1.0 x', f'{row[label]:.2f} ms / {row["CSR product"]:.2f} ms = '
-                         f'{row[label] / row["CSR product"]:.2f} x'))
+    for variant in (label, label + ' threaded'):
+        ratios = [f'{row["grid"].split(" x 24")[0]}: {row[variant] / row["CSR product"]:.2f} x'
+                  for row in out.get('kernels', {}).get('rows', [])
+                  if row.get(variant) and row.get('CSR product')]
+        if ratios:
+            what = ('default kernel' if variant == label else 'kernel_threads: 0')
+            rows.append((f'full update x 24 headings, {what} ({variant}) / CSR product',
+                         '<= 1.0 x at every size', ', '.join(ratios)))
     for name, row in out.get('nav2_maps', {}).items():
         c, loop = row['coarse'], row['closed_loop']
         native = row.get('native')
