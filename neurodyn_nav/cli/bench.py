@@ -126,8 +126,9 @@ def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
 
     Every form starts from the same settled landscape (:func:`_settled_log_activity`: every free
     neuron positive), is given ``touch()`` (every neuron recomputed) and timed over ``repeats``
-    updates; the best time counts (the machine is shared). The CSR reference is ``a x + g (W max(x, 0) + I)``
-    with ``W`` the same weights (corner masks, reverse penalty) in CSR form.
+    updates; the best time counts (the machine is shared). The CSR reference is
+    ``a x + g (W max(x, 0) + I)`` with ``W`` the same weights (corner masks, reverse penalty) in
+    CSR form.
     """
     from neurodyn_nav.core import kernel
     from neurodyn_nav.core.world import GridGeometry
