@@ -11,6 +11,7 @@ export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export MPLBACKEND := Agg
 
 ACTIVATE := source $(VENV)/bin/activate && source install/setup.bash
+WARM := from neurodyn_nav.core import kernel; print(f'numba kernels ready in {kernel.warm():.1f} s')
 
 .PHONY: venv build demo demo-headless test bench suite figures faults soak clean
 
@@ -25,6 +26,9 @@ $(VENV)/.installed: requirements.txt
 
 build: venv
 	source $(VENV)/bin/activate && colcon build --base-paths . --event-handlers console_cohesion+
+	@# numba's cache for the source tree (tests) and the installed package (nodes): compiled
+	@# once here (about 30 s the first time, 1 s after), not by every process that starts
+	$(ACTIVATE) && python -c "$(WARM)" && (cd / && python -c "$(WARM)")
 
 demo: build
 	mkdir -p $(OUT)

@@ -21,6 +21,7 @@ def test_numba_kernel_compiles():
 
 def test_parallel_kernel_gives_the_serial_results_bit_for_bit():
     """kernel_threads 0 runs the planes on numba's threads: the same bits as one thread."""
+    assert kernel.parallel_ready(wait=True)
     geometry = GridGeometry(60, 40, 1.0, 0.0, 0.0)  # 57 600 neurons: above PARALLEL_NEURONS
     assert 24 * 60 * 40 >= kernel.PARALLEL_NEURONS
     walls = np.zeros((40, 60), dtype=bool)

@@ -144,6 +144,8 @@ class NeuralField:
             self._exponent = np.full(padded, ext_kernel.ZERO_EXP, dtype=np.int32)  # e, 64 k
             if p.kernel in ('auto', 'numba'):
                 ext_kernel.start_compile()  # in the background: the numpy twin runs meanwhile
+                if p.kernel_threads != 1:
+                    ext_kernel.start_parallel_compile()  # the serial kernel runs meanwhile
         else:
             self._state = np.zeros(padded)  # x
         self._dirty = None  # [y0, y1, x0, x1] cells whose neighbourhood changed (log domain)

@@ -38,6 +38,9 @@ _parallel_lock = threading.Lock()
 PARALLEL_NEURONS = 50_000
 _ready = threading.Event()
 _thread = None
+_parallel_ready = threading.Event()
+_parallel_thread = None
+_parallel_ok = False
 _numba_kernel = None
 _numba_error = None
 
@@ -71,16 +74,20 @@ def numba_error():
     return _numba_error
 
 
+def _warm_args():
+    m = np.zeros((4, 3, 3))
+    e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
+    return (m, e) + _dummy_spec() + _workspace(4, 9)
+
+
 def _compile():
     global _numba_kernel, _numba_error
     try:
         from neurodyn_nav.core import kernel_numba
+        # compile (or load from numba's cache) now, not on the first update; the threaded
+        # kernel only when a field asks for it (start_parallel_compile: it doubles the compile)
+        kernel_numba.update_serial(*_warm_args())
         spec = _dummy_spec()
-        for kernel in (kernel_numba.update_serial, kernel_numba.update_parallel):
-            m = np.zeros((4, 3, 3))
-            e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
-            # compile (or load from numba's cache) now, not on the first update
-            kernel(m, e, *spec, *_workspace(4, 9))
         reach = np.zeros((4, 3, 3), dtype=np.bool_)
         kernel_numba.grow_reach(reach, reach.copy(), *spec[:1], *spec[5:8], spec[9], spec[10],
                                 *spec[11:13])
@@ -89,6 +96,53 @@ def _compile():
         _numba_error = f'{type(error).__name__}: {error}'
     finally:
         _ready.set()
+
+
+def start_parallel_compile():
+    """Start compiling the threaded kernel (``kernel_threads`` 0) in the background, once."""
+    global _parallel_thread
+    with _lock:
+        if _parallel_thread is None:
+            _parallel_thread = threading.Thread(target=_compile_parallel, daemon=True,
+                                                name='neurodyn-kernel-compile-threads')
+            _parallel_thread.start()
+
+
+def parallel_ready(*, wait=False):
+    """Return True when the threaded kernel is compiled (starting its compile if need be)."""
+    start_parallel_compile()
+    if wait:
+        _parallel_ready.wait()
+    return _parallel_ok
+
+
+def _compile_parallel():
+    global _parallel_ok
+    try:
+        kernel = numba_kernel(wait=True)
+        if kernel is not None:
+            kernel.update_parallel(*_warm_args())
+            _parallel_ok = True
+    except Exception:  # noqa: B902 - without it the serial kernel runs
+        _parallel_ok = False
+    finally:
+        _parallel_ready.set()
+
+
+def warm():
+    """
+    Compile every numba kernel into numba's cache now and return the seconds it took.
+
+    ``make build`` runs it once for the source tree and once for the installed package, so that
+    the nodes and the tests load the kernels (about 1 s) instead of compiling them (15-30 s of
+    CPU each, on a machine that runs the other nodes).
+    """
+    import time
+    began = time.perf_counter()
+    if numba_kernel(wait=True) is None:
+        raise RuntimeError(f'the numba kernel did not compile: {numba_error()}')
+    parallel_ready(wait=True)
+    return time.perf_counter() - began
 
 
 def _workspace(n_theta, size, spec=None):
@@ -233,7 +287,7 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
                 spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'],
                 spec['E'], skip_tol, lo, hi, ratios, counts) + work
         if (spec.get('threads', 1) != 1 and n_theta * (y1 - y0) * (x1 - x0) >= PARALLEL_NEURONS
-                and _parallel_lock.acquire(blocking=False)):
+                and parallel_ready(wait=wait) and _parallel_lock.acquire(blocking=False)):
             # numba's workqueue layer takes one launch at a time: a second thread runs serially
             try:
                 kernel.update_parallel(*args)
