@@ -170,7 +170,6 @@ def _dummy_spec():
 
 TWO64 = math.ldexp(1.0, 64)
 INV64 = math.ldexp(1.0, -64)
-NAN = math.nan
 
 
 def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,

@@ -21,13 +21,10 @@ the old state (a Jacobi update). :func:`grow_reach` is the field's reach rule (d
 
 import math
 
+from neurodyn_nav.core.kernel import INV64, TWO64, ZERO_EXP
 import numba
 from numba import prange
 import numpy as np
-
-ZERO_EXP = -(1 << 30)  # as neurodyn_nav.core.kernel.ZERO_EXP (not imported: no cycle)
-TWO64 = math.ldexp(1.0, 64)
-INV64 = math.ldexp(1.0, -64)
 
 J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
 
