@@ -10,6 +10,7 @@ the simulator stops it on a stale cmd_vel.
 
 import math
 import signal
+import subprocess
 import time
 
 from geometry_msgs.msg import Twist
@@ -57,7 +58,11 @@ class Stack:
     def stop(self, name: str, sig=signal.SIGINT) -> int:
         process = self.processes.pop(name)
         process.send_signal(sig)
-        process.wait(timeout=10.0)
+        try:
+            process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:  # a hung node, replaced: the tests see the code
+            process.kill()
+            process.wait()
         self.logs[name].close()
         return process.returncode
 
@@ -65,15 +70,54 @@ class Stack:
         for name in list(self.processes):
             self.stop(name)
 
+    def restart_all(self) -> None:
+        """Replace every node by a new process (in the same log files)."""
+        self.stop_all()
+        for name in ('simulator', 'controller', 'planner'):
+            self.start(name)
+
+
+ASIDE = (5.0, 10.0, 0.0)  # a placement away from the simulator's start: proves the link
+
+
+def placed_at(probe, pose, tries: int = 10) -> bool:
+    """Place the robot at ``pose``; return True once the odometry shows it there."""
+    # an initial pose sent before a restarted simulator has matched the probe is lost: resend
+    for _ in range(tries):
+        probe.place(*pose)
+        if spin_until(probe.node, lambda: probe.pose() is not None and math.hypot(
+                probe.pose()[0] - pose[0], probe.pose()[1] - pose[1]) < 0.05, 1.0):
+            return True
+    return False
+
 
 def _loop_closes(probe, geometry) -> bool:
-    """Return True when the probe sees the robot driven by the controller towards GOAL."""
+    """
+    Return True when every link the tests use works.
+
+    The robot is placed aside first (initialpose to the simulator, odometry back: the simulator
+    starts at START, so a loop could close without the placement link), then at START, and the
+    controller must drive it towards GOAL (goal to the planner, plan to the controller, cmd_vel
+    to the simulator and the probe, planner_status to the probe).
+    """
     probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
-    probe.place(*START)
-    spin_for(probe.node, 0.5)
+    if not (placed_at(probe, ASIDE, tries=5) and placed_at(probe, START, tries=5)):
+        return False
     probe.send_goal(*GOAL)
     return spin_until(probe.node, lambda: probe.pose() is not None and probe.cmd_vel and
-                      probe.pose()[0] > START[0] + 1.0, 20.0)
+                      probe.pose()[0] > START[0] + 1.0 and probe.state == 'planning', 20.0)
+
+
+def diagnosis(stack, probe) -> str:
+    """Return what the probe and the node processes show: for a failure's message."""
+    now = time.monotonic()
+    ages = {name: f'{now - records[-1][0]:.1f} s ago' if records else 'never'
+            for name, records in (('odom', probe.odom), ('cmd_vel', probe.cmd_vel),
+                                  ('planner_status', probe.states))}
+    codes = {name: process.poll() for name, process in stack.processes.items()}
+    tails = '\n'.join(f'--- {name} (last lines)\n' + '\n'.join(stack.log(name).splitlines()[-6:])
+                      for name in stack.logs)
+    return f'probe last received {ages}; exit codes {codes}; state {probe.state}\n{tails}'
 
 
 @pytest.fixture(scope='module')
@@ -83,23 +127,40 @@ def system(tmp_path_factory):
     geometry = load_map(MAPS / 'open_50x30.yaml').geometry
     probe.map_pub.publish(map_msg('open_50x30', probe.node))
     probe.obstacles_pub.publish(boxes_msg(geometry, [], probe.node))
-    # The tests are about the nodes, not about discovery: on this machine a DDS link between two
-    # participants of the loop is, now and then, never established (docs/ros.md, "The node
-    # tests"). A stack whose loop does not close within 20 s is replaced, at most twice.
-    for attempt in range(3):
-        stack = Stack(tmp_path_factory.mktemp('bad'))
-        probe.wait_for_subscribers(probe.goal_pub)
-        probe.wait_for_subscribers(probe.initial_pub)
-        if _loop_closes(probe, geometry):
-            break
-        print(f'bad-messages stack {attempt + 1}: the loop did not close; a new stack')
-        stack.stop_all()
-    else:
-        pytest.fail('three stacks in a row did not close the loop (DDS links missing)')
+    stack = Stack(tmp_path_factory.mktemp('bad'))  # its loop is checked before each test
     yield stack, probe, geometry
     stack.stop_all()
     probe.destroy()
     rclpy.try_shutdown()
+
+
+def replace_until_the_loop_closes(stack, probe, geometry) -> None:
+    """
+    Make sure every link of ``stack`` works: else replace its nodes, at most three times.
+
+    The tests are about the nodes, not about discovery: on this machine a DDS link between two
+    participants of the loop is, now and then, never established or lost later (docs/ros.md,
+    "The node tests"). It is checked before every test, so that a broken link fails neither the
+    test nor the tests after it (a module fixture outlives a test and its rerun).
+    """
+    for attempt in range(4):
+        if attempt:
+            print(f'bad-messages stack {attempt}: a link of the loop is missing; new nodes\n'
+                  f'{diagnosis(stack, probe)}')
+            stack.restart_all()
+        probe.wait_for_subscribers(probe.goal_pub)
+        probe.wait_for_subscribers(probe.initial_pub, count=2)  # planner and simulator
+        if _loop_closes(probe, geometry):
+            return
+    pytest.fail(f'four stacks in a row did not close the loop (DDS links missing)\n'
+                f'{diagnosis(stack, probe)}')
+
+
+@pytest.fixture(autouse=True)
+def healthy(system):
+    """Before each test: the loop closes (or the nodes are replaced until it does)."""
+    stack, probe, geometry = system
+    replace_until_the_loop_closes(stack, probe, geometry)
 
 
 def waits_for(stack, name, text, timeout=5.0, since=0) -> bool:
@@ -122,15 +183,7 @@ def moving(probe, seconds=0.5) -> bool:
 
 def restart_run(probe, geometry, goal=GOAL, boxes=()):
     probe.obstacles_pub.publish(boxes_msg(geometry, list(boxes), probe.node))
-    # an initial pose sent before a restarted simulator has matched the probe is lost: resend
-    placed = False
-    for _ in range(10):
-        probe.place(*START)
-        placed = spin_until(probe.node, lambda: probe.pose() is not None and math.hypot(
-            probe.pose()[0] - START[0], probe.pose()[1] - START[1]) < 0.05, 1.0)
-        if placed:
-            break
-    assert placed, 'the simulator did not take the initial pose'
+    assert placed_at(probe, START), 'the simulator did not take the initial pose'
     probe.send_goal(*goal)
     assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 20.0), probe.state
 
