@@ -37,8 +37,20 @@ import numpy as np
 #: Values of ``FieldParams.kernel``: the extended-exponent kernels and the log-sum-exp reference.
 KERNELS = ('auto', 'numba', 'numpy', 'logsumexp')
 
-if ext_kernel.numba_available():  # compile (or load from numba's cache) in the background now,
-    ext_kernel.start_compile()    # so that it is ready before the first map (decision 19)
+
+def prepare_kernel(params) -> None:
+    """
+    Start loading (or compiling) the numba kernels ``params`` (FieldParams) will run, if any.
+
+    In a background thread: the numpy twin runs meanwhile (decision 19). A planner calls it as it
+    is created, so that the kernel is ready by its first map; the other processes that import
+    this module (every node reads its defaults) do not pay for numba.
+    """
+    if params.kernel in ('auto', 'numba') and params.log_domain and \
+            ext_kernel.numba_available():
+        ext_kernel.start_compile()
+        if params.kernel_threads != 1:
+            ext_kernel.start_parallel_compile()  # the serial kernel runs meanwhile
 
 
 class GoalError(ValueError):
@@ -142,10 +154,7 @@ class NeuralField:
         elif self._repr == 'ext':
             self._state = np.zeros(padded)  # mantissa m, 1 <= |m| < 2**64, or 0
             self._exponent = np.full(padded, ext_kernel.ZERO_EXP, dtype=np.int32)  # e, 64 k
-            if p.kernel in ('auto', 'numba'):
-                ext_kernel.start_compile()  # in the background: the numpy twin runs meanwhile
-                if p.kernel_threads != 1:
-                    ext_kernel.start_parallel_compile()  # the serial kernel runs meanwhile
+            prepare_kernel(p)
         else:
             self._state = np.zeros(padded)  # x
         self._dirty = None  # [y0, y1, x0, x1] cells whose neighbourhood changed (log domain)

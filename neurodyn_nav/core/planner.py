@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import math
 import time
 
-from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField
+from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField, prepare_kernel
 from neurodyn_nav.core.lattice import MOTION_NAMES
 from neurodyn_nav.core.robot import CURVATURE_MARGIN
 from neurodyn_nav.core.world import (coarse_geometry, downsample, downsample_factor, MapError,
@@ -103,6 +103,7 @@ class Planner:
         goal has one, as reached; 0 keeps the lattice rule (present neuron = target neuron).
         """
         self.field_params = (field_params or FieldParams()).validate()
+        prepare_kernel(self.field_params)  # in the background, ready by the first map
         if not (math.isfinite(robot_radius) and robot_radius >= 0.0):
             raise ValueError(f'robot_radius must be >= 0, got {robot_radius!r}')
         if not isinstance(horizon, int) or horizon < 1:
