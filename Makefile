@@ -27,8 +27,10 @@ $(VENV)/.installed: requirements.txt
 build: venv
 	source $(VENV)/bin/activate && colcon build --base-paths . --event-handlers console_cohesion+
 	@# numba's cache for the source tree (tests) and the installed package (nodes): compiled
-	@# once here (about 30 s the first time, 1 s after), not by every process that starts
-	$(ACTIVATE) && python -c "$(WARM)" && (cd / && python -c "$(WARM)")
+	@# once here (about 20 s the first time, 1 s after; the two at once, one per core), not by
+	@# every process that starts
+	$(ACTIVATE) && { python -c "$(WARM)" & (cd / && python -c "$(WARM)"); here=$$?; \
+	  wait $$! && exit $$here; }
 
 demo: build
 	mkdir -p $(OUT)
@@ -57,7 +59,8 @@ figures: build
 # Long tests of faults and load (docs/robustness.md, parts 3 and 4): not part of `make test`.
 # NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
 faults: build
-	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider test/test_faults.py test/test_load.py
+	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider -m long \
+	  test/test_faults.py test/test_load.py test/test_ros_layers.py
 
 SOAK_RUNS ?= 100
 SOAK_SPEED ?= 4.0

@@ -81,7 +81,7 @@ def test_generator_rejects_bad_input():
 @pytest.fixture(scope='module')
 def subset():
     return {row['seed']: row for row in suite.run_suite(SUBSET_SEEDS, size=SUBSET_SIZE,
-                                                        trackings=('neural',), workers=1)}
+                                                        trackings=('neural',), workers=2)}
 
 
 @pytest.mark.parametrize('seed', SUBSET_SEEDS)

@@ -117,16 +117,24 @@ def test_large_map_with_a_path_over_1000_hops(tmp_path):
           f"{result['planner']['ms_per_update']:.1f} ms, wall {result['wall_time_s']:.1f} s")
 
 
+@pytest.fixture(scope='module')
+def closed_loops():
+    """Every shipped scenario in closed loop with each controller, on both cores."""
+    from parallel_runs import closed_loops
+    return closed_loops([(path, kind) for kind in ('neural', 'conventional')
+                         for path in SCENARIOS])
+
+
 @pytest.mark.parametrize('kind', ['neural', 'conventional'])
-def test_closed_loop_reaches_every_shipped_scenario(kind):
+def test_closed_loop_reaches_every_shipped_scenario(closed_loops, kind):
     for path in SCENARIOS:
-        result = run(load_scenario(path), options=RunOptions(tracking=kind))
+        result = closed_loops[(str(path), kind)]
         metrics = result['tracking_metrics']
         print(f"{path.stem} {kind}: reached {result['reached']}, {result['time_s']:.1f} s, "
               f"path {result['path_length']:.1f} m, max lateral "
               f"{metrics['max_lateral_error']:.3f} m, max |du2/ds| {metrics['max_du2_ds']:.1f}")
         assert result['reached'] and not result['collided'], path.stem
-        assert len(result['trajectory']) == len(result['commands']) + 1
+        assert result['trajectory_length'] == result['commands_length'] + 1
         if kind == 'neural':
             assert metrics['max_du2_ds'] < 100.0
         else:

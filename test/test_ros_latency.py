@@ -32,11 +32,11 @@ from ros_util import stop
 # again once (pytest-rerunfailures); a second miss fails.
 pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
 
-TRIALS = 50
+TRIALS = 20  # loose bounds here; `neurodyn-nav bench` measures 50 trials (issue 10)
 MAP = 'house_door_closed'
 START = (2.5, 87.5, math.pi)
 GOAL = (87.5, 87.5)
-WINDOW = 5.0  # [s] of each CPU measurement
+WINDOW = 3.0  # [s] of each CPU measurement
 
 
 def cpu_seconds(pid: int) -> float:
@@ -90,7 +90,7 @@ def test_reaction_latency_and_cpu_at_the_default_rate(planner):
     cold_start = probe.commands[-1][0] - sent
     spreading = cpu_percent(probe, process.pid, WINDOW)
     assert probe.wait_for_state('planning', 30.0), probe.state
-    spin_for(probe.node, 20.0 - WINDOW)  # 400 updates: more than the house needs to settle
+    spin_for(probe.node, 15.0 - WINDOW)  # 300 updates: more than the house needs to settle
     settled = cpu_percent(probe, process.pid, WINDOW)
     iterations = int(probe.states[-1][2]['iterations'])
     ms_per_update = float(probe.states[-1][2]['ms_per_update'])

@@ -1,5 +1,8 @@
 """
-Every node has every layer (issue 13): 50 obstacle changes in a row, each a separate helper run.
+Every node has every layer (issue 13): obstacle changes in a row, each a separate helper run.
+
+``make test`` runs 10 changes; the 50 of issue 13 are a long test (``make faults``): each run is a
+process that starts, discovers the nodes and waits for their acknowledgements, 2.5 s here.
 
 The planner and the simulator run as processes; the test publishes the map. Each change is one
 ``obstacles`` run (add, remove or clear of random boxes; ``--subscribers 2``): it must exit 0
@@ -18,7 +21,6 @@ import rclpy
 from ros_nav import map_msg, overrides, Probe, start_node, stop_all
 from ros_util import executable
 
-CHANGES = 50
 LAYER = re.compile(r'obstacles: \d+ occupied cells \(layer ([0-9a-f]{8})\)')
 
 
@@ -47,11 +49,12 @@ def nodes(tmp_path):
         print(f'--- {name}\n{path.read_text(errors="replace")[-1500:]}')
 
 
-def test_fifty_changes_reach_planner_and_simulator(nodes):
+@pytest.mark.parametrize('changes', [10, pytest.param(50, marks=pytest.mark.long)])
+def test_changes_in_a_row_reach_planner_and_simulator(nodes, changes):
     rng = random.Random(13)
     started = time.monotonic()
     lost = []
-    for change in range(CHANGES):
+    for change in range(changes):
         action = 'clear' if change % 10 == 9 else rng.choice(('add', 'add', 'remove'))
         boxes = []
         if action != 'clear':
@@ -73,5 +76,5 @@ def test_fifty_changes_reach_planner_and_simulator(nodes):
         held = {name: last_layer(path) for name, path in nodes.items()}
         if set(held.values()) != {digest}:
             lost.append((change, action, digest, held))
-    print(f'{CHANGES} changes in {time.monotonic() - started:.1f} s, {len(lost)} lost')
+    print(f'{changes} changes in {time.monotonic() - started:.1f} s, {len(lost)} lost')
     assert not lost, lost
