@@ -100,3 +100,46 @@ def test_the_back_up_recovery_ends_a_k_turn_livelock(monkeypatch, tmp_path):
     assert result['reached'] and not result['collided']
     assert result['recoveries'] >= 1
     assert _entered_obstacle(world, result['trajectory']) is None
+
+
+def test_the_target_is_taken_only_where_the_last_metres_can_be_driven():
+    """Decision 7: beside the goal point, or off its heading, the car is not at the target."""
+    from neurodyn_nav.core.planner import Planner
+    from neurodyn_nav.core.world import GridGeometry, OccupancyMap
+    planner = Planner(robot_radius=0.0, xy_goal_tolerance=0.75, yaw_goal_tolerance=math.pi / 4)
+    planner.set_map(OccupancyMap(GridGeometry(20, 20, 1.0, 0.0, 0.0),
+                                 np.zeros((20, 20), dtype=np.int8)))
+    planner.set_goal(10.5, 10.5, 0.0)
+    assert planner._may_finish(10.5, 10.6, 0.3)  # within both tolerances
+    assert planner._may_finish(9.5, 10.5, 0.0)  # 1 m behind, on the line: straight on
+    assert planner._may_finish(11.5, 10.6, 0.1)  # ahead: straight back, in reverse
+    assert not planner._may_finish(10.5, 11.3, 0.0)  # 0.8 m abeam: no straight way
+    assert not planner._may_finish(9.5, 10.5, 1.0)  # off the goal's heading by 57 degrees
+    # the segment would turn the car 40 degrees, from 10 to 50 degrees off the goal's heading
+    assert not planner._may_finish(9.8, 9.9, 0.17 + math.radians(40))
+    planner.approach_angle = None  # issue 13's rule: the target as soon as its cell is reached
+    assert planner._may_finish(10.5, 11.3, 0.0)
+
+
+@pytest.mark.parametrize('seed', (98, 52))
+def test_a_k_turn_that_ends_beside_the_goal_is_driven_round(seed, tmp_path):
+    """
+    Suite seed 98 (clutter): the K-turn ended 0.8 m abeam of the goal; seed 52 (maze): 0.99 m.
+
+    Before decision 7 the car then went back and forth over 0.05 m for 10 s until the progress
+    check fired (98: 1.278 x the optimum), or hunted K-turns round the goal (52: 1.155 x).
+    """
+    params = packaged_params()
+    world, optima = suite.make_world(seed, size=suite.DEFAULT_SIZE, field_params=params.field)
+    options = params.run_options
+    options.tracking = 'neural'
+    options.max_time = 3.0 * optima['start'] + 60.0
+    result = run(world.scenario(tmp_path), field_params=params.field, options=options,
+                 tracking_params=params.tracking, car_params=params.car)
+    ratio = result['path_length'] / optima['start']
+    print(f'seed {seed}: reached {result["reached"]}, ratio {ratio:.3f}, recoveries '
+          f'{result["recoveries"]}, max |du2/ds| {result["tracking_metrics"]["max_du2_ds"]:.0f}')
+    assert result['reached'] and not result['collided']
+    assert _entered_obstacle(world, result['trajectory']) is None
+    assert result['recoveries'] == 0
+    assert ratio <= 1.10

@@ -129,6 +129,11 @@ class Planner:
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
         self.cusp_reach = 0.25
+        #: [rad] the car takes the target as its present location (and drives the last metres
+        #: straight) only while the goal point lies within this angle of its axis, ahead or
+        #: behind, or within the goal tolerances (decision 7, docs/closed_loop.md); None: as
+        #: soon as it reaches the target's cell (issue 13)
+        self.approach_angle = math.pi / 4
         #: (state, reason) that holds the robot until a new goal (docs/ros.md, goals): REACHED
         #: (a reached goal is done), COLLIDED (also released by :meth:`placed`) or CANCELLED
         self.halt = None
@@ -310,6 +315,8 @@ class Planner:
                     math.hypot(x - qx, y - qy) <= resync * res
             else:
                 arrived = math.hypot(x - qx, y - qy) <= reach * res or along >= seg
+            if arrived and self.field.at_target(nxt) and not self._may_finish(x, y, yaw):
+                arrived = False  # decision 7 (docs/closed_loop.md): not beside the goal
             if arrived:
                 self.present = nxt
             else:
@@ -387,6 +394,37 @@ class Planner:
         heading = yaw if gyaw is None else gyaw
         plan = ((x, y, heading), (gx, gy, heading))
         return PlanStatus(PLANNING, command=plan[1], plan=plan, present=present, **stats)
+
+    def _may_finish(self, x, y, yaw):
+        """
+        Return True when a car at pose (x, y, yaw) may take the target as its present location.
+
+        It may when it is within the goal tolerances, or when the goal point lies within
+        :attr:`approach_angle` of its axis (ahead or behind), so that the last metres (a straight
+        segment, :meth:`_arrive`) can be driven, and the car's heading is within the goal's
+        tolerance before and after it has turned onto the segment (suite seed 52: the segment
+        turned it out, and K-turns round the goal followed). A goal point beside the car: after a
+        K-turn that ended 0.8 m abeam of the goal, within the 1-cell reach of the target, the
+        controller went back and forth over 0.05 m for 10 s, until the progress check (suite
+        seeds 20, 36 and 98). The present location then stays short of the target, and once the
+        car is more than ``resync`` from it, it is put on the neuron nearest to the car: the
+        lattice drives the car round to the target (decision 7, docs/closed_loop.md).
+        """
+        if self.xy_goal_tolerance <= 0.0 or self.approach_angle is None or \
+                self._within_goal(x, y, yaw):
+            return True
+        gx, gy, gyaw = self.goal
+        dx, dy = gx - x, gy - y
+        if math.hypot(dx, dy) < 0.05 * self.field.geometry.resolution:
+            return True
+        turn = math.remainder(math.atan2(dy, dx) - yaw, math.pi)  # axis to segment, +-pi/2
+        if abs(turn) > self.approach_angle:
+            return False
+        # the controller turns the car onto the segment: its heading now and at the end must
+        # both be within the goal's heading tolerance (a straight segment cannot turn it back)
+        return gyaw is None or all(
+            abs(math.remainder(heading - gyaw, 2 * math.pi)) <= self.yaw_goal_tolerance
+            for heading in (yaw, yaw + turn))
 
     # ----------------------------------------------------------------------------- cycle
     def spreading(self):
