@@ -7,6 +7,7 @@ import pathlib
 import subprocess
 import sys
 
+from neurodyn_nav.core.field import FieldParams
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario
 from neurodyn_nav.core.world import GridGeometry, OccupancyMap, save_map
@@ -108,7 +109,9 @@ def test_large_map_with_a_path_over_1000_hops(tmp_path):
     save_map(tmp_path / 'maze.yaml', OccupancyMap(GridGeometry(n, n, 0.05, -3.0, 2.0), data))
     (tmp_path / 's.yaml').write_text('map: maze.yaml\nstart: {x: -2.5, y: 2.5, yaw: 0}\n'
                                      'goal: {x: -2.5, y: 21.5}\n')
-    result = run(load_scenario(tmp_path / 's.yaml'), options=RunOptions(updates_per_step=1))
+    # on both cores (kernel_threads 0: the threaded kernel, bitwise the serial one)
+    result = run(load_scenario(tmp_path / 's.yaml'), field_params=FieldParams(kernel_threads=0),
+                 options=RunOptions(updates_per_step=1))
     assert result['neurons'] and result['planner']['neurons'] == 400 * 400 * 24
     assert result['reached'] and not result['collided']
     assert result['steps'] > 1000

@@ -155,6 +155,17 @@ def test_read_run_judges_the_last_goal(tmp_path):
     assert run.trajectory()[0] == pytest.approx([5.0, 0.0])
 
 
+def test_the_reverse_share_counts_steps_against_the_heading(tmp_path):
+    """10 m forward, then 5 m back with the same heading: a third of the distance in reverse."""
+    xs = [float(i) for i in range(11)] + [10.0 - j for j in range(1, 6)]
+    messages = [('/odom', 'nav_msgs/msg/Odometry', 0.1 * i, odom_msg(0.1 * i, x, 0.0))
+                for i, x in enumerate(xs)]
+    run = compare.read_run(write_bag(tmp_path / 'back', messages))
+    assert run.path_length == pytest.approx(15.0)
+    assert run.reverse_share == pytest.approx(5.0 / 15.0)
+    assert run.summary()['reverse_share'] == pytest.approx(0.3333)
+
+
 def test_driver_arguments():
     from neurodyn_nav.ros.scenario_node import _parse_main
     assert _parse_main(['run.yaml']) == ('run.yaml', [])

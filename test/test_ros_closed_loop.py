@@ -14,6 +14,7 @@ import re
 import subprocess
 import time
 
+from neurodyn_nav.bag import compare
 from neurodyn_nav.core.scenario import load_scenario
 import pytest
 from ros_nav import overrides, SCENARIOS, SPEED, start_stack, stop_all, summary_of
@@ -87,6 +88,10 @@ def test_house_door_closes(house_run):
     # Door L closed in front of the robot: it went round through the lower rooms
     assert summary['path_length'] > 150.0
     assert house_run['outputs']['record'][0] == 0, 'the recorder did not close the bag'
+    # forward by default (issue 9): when Door L closes the car turns round and drives forward
+    share = compare.read_run(house_run['bag']).reverse_share
+    print(f'house over ROS: {100 * share:.1f} % of the distance driven in reverse')
+    assert share <= 0.15
 
 
 def test_reproduce_house_run_from_its_bag_inputs(house_run, tmp_path):

@@ -75,6 +75,23 @@ class Run:
         return float(np.hypot(*np.diff(np.asarray(points).reshape(-1, 2), axis=0).T).sum())
 
     @property
+    def reverse_share(self) -> float:
+        """
+        Return the share of the distance travelled from the first goal on that went backwards.
+
+        A step between two odometry poses counts as backwards when it points against the
+        robot's heading (its projection on the heading at its start is negative). 0 with no
+        travel.
+        """
+        poses = np.asarray([(x, y, yaw) for t, x, y, yaw in self.odom if t >= self.started],
+                           dtype=float).reshape(-1, 3)
+        step = np.diff(poses[:, :2], axis=0)
+        length = np.hypot(step[:, 0], step[:, 1])
+        along = step[:, 0] * np.cos(poses[:-1, 2]) + step[:, 1] * np.sin(poses[:-1, 2])
+        total = float(length.sum())
+        return float(length[along < 0.0].sum()) / total if total > 0.0 else 0.0
+
+    @property
     def final_pose(self):
         """Return the robot's last (x, y, yaw), or None."""
         return self.odom[-1][1:] if self.odom else None
@@ -133,6 +150,7 @@ class Run:
             'goal_distance': None if pose is None or goal is None else round(
                 math.hypot(pose[0] - goal[0], pose[1] - goal[1]), 3),
             'path_length': round(self.path_length, 3),
+            'reverse_share': round(self.reverse_share, 4),
             'inputs': dict(self.inputs),
         }
 
@@ -284,6 +302,7 @@ def format_comparison(result: dict) -> str:
         ('goal distance [m]', lambda s: '-' if s['goal_distance'] is None
          else f'{s["goal_distance"]:.2f}'),
         ('path length [m]', lambda s: f'{s["path_length"]:.2f}'),
+        ('driven in reverse', lambda s: f'{100 * s["reverse_share"]:.1f} %'),
     )]
     lines = [common.format_table(rows, ('', 'recorded', 'reproduced'))]
     lines.append('largest distance between the trajectories: '
