@@ -148,6 +148,38 @@ def test_the_budget_spends_updates_only_while_the_activity_spreads():
     assert not planner.spreading()
 
 
+def test_the_spread_runs_on_numba_threads_with_the_same_bits(monkeypatch):
+    """``spread_threads`` 0 (the default): the spreading updates ask for numba's threads."""
+    from neurodyn_nav.core import kernel
+    assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
+    assert kernel.parallel_ready(wait=True)
+    asked = []
+    update = kernel.update
+
+    def recording(m, e, box, spec, **kwargs):
+        asked.append(spec['threads'])
+        return update(m, e, box, spec, **kwargs)
+
+    monkeypatch.setattr(kernel, 'update', recording)
+    monkeypatch.setattr(kernel, 'PARALLEL_NEURONS', 1)  # every box on threads, small map too
+    planners = {}
+    for threads in (0, 1):
+        planner = planners[threads] = Planner(FieldParams(kernel='numba', spread_threads=threads))
+        planner.set_map(corridor_map())
+        planner.set_goal(55.5, 2.5)
+        planner.set_pose(2.5, 2.5, 0.0)
+        asked.clear()
+        planner.cycle(1, budget=120.0)
+        assert not planner.spreading()
+        # the cycle's own update (kernel_threads 1), then the spreading ones (spread_threads)
+        assert asked[0] == 1 and set(asked[1:]) == {threads} and len(asked) > 40
+        planner.cycle(1)
+        assert asked[-1] == 1  # in the landscape: kernel_threads again
+    a, b = (planners[t].field for t in (0, 1))
+    assert a.iterations == b.iterations
+    assert np.array_equal(a._state, b._state) and np.array_equal(a._exponent, b._exponent)
+
+
 def test_the_budget_is_a_time_limit():
     planner = Planner(FieldParams(kernel='numpy'))
     planner.set_map(corridor_map())

@@ -45,8 +45,7 @@ def core_cold_start():
     planner.set_pose(*START)
     began = time.perf_counter()
     planner.set_goal(*GOAL)
-    while planner.spreading():
-        planner.field.update(1)
+    planner.spread(math.inf)  # what the node's slices run (spread_threads: decision 20)
     field_s = time.perf_counter() - began
     rollout = planner.field.rollout(planner.present, 100000)
     length = sum(math.dist(planner.field.pose_of(a)[:2], planner.field.pose_of(b)[:2])

@@ -49,7 +49,7 @@ def prepare_kernel(params) -> None:
     if params.kernel in ('auto', 'numba') and params.log_domain and \
             ext_kernel.numba_available():
         ext_kernel.start_compile()
-        if params.kernel_threads != 1:
+        if params.kernel_threads != 1 or params.spread_threads != 1:
             ext_kernel.start_parallel_compile()  # the serial kernel runs meanwhile
 
 
@@ -76,12 +76,14 @@ class FieldParams:
     reverse_penalty: float = 20.0  # backward weights w/penalty, ascent rho = 1/penalty (1: paper)
     kernel: str = 'auto'        # log domain: auto | numba | numpy | logsumexp (decision 19)
     kernel_threads: int = 1     # numba kernel: 1 one thread, 0 numba's threads on big updates
+    spread_threads: int = 0     # the same while the activity spreads to the waiting robot
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
         'E': (1e-9, 1e12), 'dt': (1e-9, 1e9), 'step_cells': (0.5, 10.0),
         'heading_scale': (1e-3, 1e3), 'settle_tol': (0.0, 1.0),
         'skip_tol': (0.0, 1e-3), 'reverse_penalty': (1.0, 1e6), 'kernel_threads': (0, 1),
+        'spread_threads': (0, 1),
     }
 
     def validate(self):
@@ -99,7 +101,7 @@ class FieldParams:
         if self.kernel == 'numba' and not ext_kernel.numba_available():
             raise ValueError("planner parameter kernel='numba' needs numba (pip install numba); "
                              "'auto' runs the numpy kernel without it")
-        for name in ('n_theta', 'kernel_threads'):
+        for name in ('n_theta', 'kernel_threads', 'spread_threads'):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValueError(f'planner parameter {name} must be an integer, got '
                                  f'{getattr(self, name)}')
@@ -332,8 +334,14 @@ class NeuralField:
                 out[k] += term
         return out
 
-    def update(self, count=1):
-        """Advance the dynamics by ``count`` updates (each ``dt`` of model time)."""
+    def update(self, count=1, *, threads=None):
+        """
+        Advance the dynamics by ``count`` updates (each ``dt`` of model time).
+
+        ``threads`` (0 or 1) overrides ``kernel_threads`` for these updates (the planner's
+        spreading: ``spread_threads``); the result is the same in every bit.
+        """
+        self._threads = self.params.kernel_threads if threads is None else int(threads)
         start = time.perf_counter()
         for _ in range(int(count)):
             if self._repr == 'ext':
@@ -490,6 +498,7 @@ class NeuralField:
                                      decay=self._decay, gain=self._gain, E=float(self.params.E),
                                      skip_tol=float(self.params.skip_tol),
                                      threads=int(self.params.kernel_threads))
+        spec['threads'] = getattr(self, '_threads', int(self.params.kernel_threads))
         use_free = self._free is not None
         spec['free'] = self._free if use_free else np.ones((1, 1, 1), dtype=bool)
         spec['use_free'] = use_free

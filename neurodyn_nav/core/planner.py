@@ -454,9 +454,10 @@ class Planner:
         spreading). Returns :meth:`spreading` afterwards.
         """
         deadline = time.perf_counter() + budget
+        threads = self.field_params.spread_threads  # the robot waits: both cores (decision 20)
         while self.spreading() and time.perf_counter() + cost <= deadline:
             start = time.perf_counter()
-            self.field.update(1)
+            self.field.update(1, threads=threads)
             cost = time.perf_counter() - start
         return self.spreading()
 

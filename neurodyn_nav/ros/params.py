@@ -139,6 +139,8 @@ FIELD_DESCRIPTIONS = {
     'settle_tol': 'largest change of ln(activity) that counts as settled',
     'skip_tol': 'a change of ln(activity) below this does not wake neighbours',
     'kernel_threads': 'numba kernel threads: 1 one thread, 0 numba threads on big updates',
+    'spread_threads': 'numba kernel threads while the activity spreads to the waiting robot '
+                      '(after a goal or a map): 0 numba threads on big updates, 1 one thread',
 }
 
 
