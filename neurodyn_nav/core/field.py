@@ -160,6 +160,7 @@ class NeuralField:
         else:
             self._state = np.zeros(padded)  # x
         self._dirty = None  # [y0, y1, x0, x1] cells whose neighbourhood changed (log domain)
+        self._threads = int(p.kernel_threads)  # of the present update (update(threads=...))
         self._obstacles = np.zeros((geometry.ny, geometry.nx), dtype=bool)
         self._target = None          # tuple of index arrays (k, iy, ix), or None
         self._target_cell = None     # (ix, iy)
@@ -341,7 +342,7 @@ class NeuralField:
         ``threads`` (0 or 1) overrides ``kernel_threads`` for these updates (the planner's
         spreading: ``spread_threads``); the result is the same in every bit.
         """
-        self._threads = self.params.kernel_threads if threads is None else int(threads)
+        self._threads = int(self.params.kernel_threads if threads is None else threads)
         start = time.perf_counter()
         for _ in range(int(count)):
             if self._repr == 'ext':
@@ -496,9 +497,8 @@ class NeuralField:
                 nslots[k] = len(self._lookup[k])
             spec = self._spec = dict(tables, w=weights, nslots=nslots, pad=self._pad,
                                      decay=self._decay, gain=self._gain, E=float(self.params.E),
-                                     skip_tol=float(self.params.skip_tol),
-                                     threads=int(self.params.kernel_threads))
-        spec['threads'] = getattr(self, '_threads', int(self.params.kernel_threads))
+                                     skip_tol=float(self.params.skip_tol))
+        spec['threads'] = self._threads
         use_free = self._free is not None
         spec['free'] = self._free if use_free else np.ones((1, 1, 1), dtype=bool)
         spec['use_free'] = use_free
