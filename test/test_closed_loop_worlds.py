@@ -47,23 +47,28 @@ def _entered_obstacle(world, trajectory):
     return None if hits.size == 0 else tuple(xy[hits[0]])
 
 
-@pytest.mark.parametrize('seed', SEEDS)
-def test_doors_and_u_turns_are_driven_through(seed, tmp_path):
+def _drive(world, optima, scenario):
+    """Run ``scenario`` of ``world`` with the packaged defaults; return (result, ratio)."""
     params = packaged_params()
-    world, optima = suite.make_world(seed, size=SIZE, field_params=params.field)
-    assert not world.events
-    scenario = _scenario_without_radius(world, tmp_path)
     options = params.run_options
     options.tracking = 'neural'
     options.max_time = 3.0 * optima['start'] + 60.0  # [s] at 1 m/s
     result = run(scenario, field_params=params.field, options=options,
                  tracking_params=params.tracking, car_params=params.car)
     ratio = result['path_length'] / optima['start']
-    print(f'seed {seed} ({world.variant}): reached {result["reached"]}, driven '
+    print(f'seed {world.seed} ({world.variant}): reached {result["reached"]}, driven '
           f'{result["path_length"]:.1f} m, optimum {optima["start"]:.1f} m, ratio {ratio:.3f}, '
           f'recoveries {result["recoveries"]}, max |du2/ds| '
           f'{result["tracking_metrics"]["max_du2_ds"]:.0f}')
-    assert result['robot_radius'] == params.run_options.robot_radius == 1.0
+    return result, ratio
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_doors_and_u_turns_are_driven_through(seed, tmp_path):
+    world, optima = suite.make_world(seed, size=SIZE, field_params=packaged_params().field)
+    assert not world.events
+    result, ratio = _drive(world, optima, _scenario_without_radius(world, tmp_path))
+    assert result['robot_radius'] == packaged_params().run_options.robot_radius == 1.0
     assert result['reached'] and not result['collided'] and not result['unreachable']
     assert _entered_obstacle(world, result['trajectory']) is None
     assert result['recoveries'] == 0  # no livelock: the progress check never fired
@@ -129,16 +134,9 @@ def test_a_k_turn_that_ends_beside_the_goal_is_driven_round(seed, tmp_path):
     Before decision 7 the car then went back and forth over 0.05 m for 10 s until the progress
     check fired (98: 1.278 x the optimum), or hunted K-turns round the goal (52: 1.155 x).
     """
-    params = packaged_params()
-    world, optima = suite.make_world(seed, size=suite.DEFAULT_SIZE, field_params=params.field)
-    options = params.run_options
-    options.tracking = 'neural'
-    options.max_time = 3.0 * optima['start'] + 60.0
-    result = run(world.scenario(tmp_path), field_params=params.field, options=options,
-                 tracking_params=params.tracking, car_params=params.car)
-    ratio = result['path_length'] / optima['start']
-    print(f'seed {seed}: reached {result["reached"]}, ratio {ratio:.3f}, recoveries '
-          f'{result["recoveries"]}, max |du2/ds| {result["tracking_metrics"]["max_du2_ds"]:.0f}')
+    world, optima = suite.make_world(seed, size=suite.DEFAULT_SIZE,
+                                     field_params=packaged_params().field)
+    result, ratio = _drive(world, optima, world.scenario(tmp_path))
     assert result['reached'] and not result['collided']
     assert _entered_obstacle(world, result['trajectory']) is None
     assert result['recoveries'] == 0

@@ -85,7 +85,7 @@ def _compile():
     try:
         from neurodyn_nav.core import kernel_numba
         # compile (or load from numba's cache) now, not on the first update; the threaded
-        # kernel only when a field asks for it (start_parallel_compile: it doubles the compile)
+        # kernel only for fields that use it (start_parallel_compile: it doubles the compile)
         kernel_numba.update_serial(*_warm_args())
         spec = _dummy_spec()
         reach = np.zeros((4, 3, 3), dtype=np.bool_)
@@ -99,7 +99,7 @@ def _compile():
 
 
 def start_parallel_compile():
-    """Start compiling the threaded kernel (``kernel_threads`` 0) in the background, once."""
+    """Start compiling the threaded kernel (``kernel_threads`` or ``spread_threads`` 0), once."""
     global _parallel_thread
     with _lock:
         if _parallel_thread is None:
