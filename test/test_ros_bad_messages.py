@@ -148,9 +148,10 @@ def replace_until_the_loop_closes(stack, probe, geometry) -> None:
             print(f'bad-messages stack {attempt}: a link of the loop is missing; new nodes\n'
                   f'{diagnosis(stack, probe)}')
             stack.restart_all()
-        probe.wait_for_subscribers(probe.goal_pub)
-        probe.wait_for_subscribers(probe.initial_pub, count=2)  # planner and simulator
-        if _loop_closes(probe, geometry):
+        # planner and simulator on initialpose; a missing match is a missing link: replace
+        matched = spin_until(probe.node, lambda: probe.goal_pub.get_subscription_count() >= 1 and
+                             probe.initial_pub.get_subscription_count() >= 2, 20.0)
+        if matched and _loop_closes(probe, geometry):
             return
     pytest.fail(f'four stacks in a row did not close the loop (DDS links missing)\n'
                 f'{diagnosis(stack, probe)}')
