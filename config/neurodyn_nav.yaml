@@ -32,7 +32,7 @@ neural_field_planner:
     # the node
     update_rate: 20.0         # [Hz] planner cycles (read-only)
     updates_per_cycle: 1      # network updates per cycle
-    spread_budget: 0.8        # while the activity has not reached the robot, updates fill this
+    spread_budget: 0.95       # while the activity has not reached the robot, updates fill this
                               # fraction of the time (0: updates_per_cycle only)
     horizon: 12               # [lattice steps] rollout published on plan
     goal_heading: true        # the goal's orientation counts (a zero quaternion: any heading)

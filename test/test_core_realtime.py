@@ -148,6 +148,46 @@ def test_the_budget_spends_updates_only_while_the_activity_spreads():
     assert not planner.spreading()
 
 
+def test_the_obstacles_settle_before_the_goal_and_then_cost_nothing():
+    """Decision 20: the cycles after a map run the obstacles' updates, not the goal's."""
+    planner = Planner(FieldParams(kernel='numpy'))
+    planner.set_map(corridor_map())
+    planner.set_pose(2.5, 2.5, 0.0)
+    field = planner.field
+    for _ in range(10):
+        assert planner.cycle(1).state == core.WAITING_FOR_GOAL
+    settled_at = field.iterations
+    assert 0 < settled_at <= 10
+    assert field._update_box() is None  # nothing left to recompute: the cycles cost nothing
+    activity = field.activity()
+    assert (activity[:, field.obstacles] < 0.0).all()
+    assert (activity[:, ~field.obstacles] == 0.0).all()
+    # the goal's spread starts from the settled obstacles: the same hops, command and route
+    # as a field that gets its obstacles and its goal at once, and the same fixed point
+    planner.set_goal(55.5, 2.5)
+    first = planner.cycle(1, budget=120.0)
+    cold = Planner(FieldParams(kernel='numpy'))
+    cold.set_map(corridor_map())
+    cold.set_pose(2.5, 2.5, 0.0)
+    cold.set_goal(55.5, 2.5)
+    cold_first = cold.cycle(1, budget=120.0)
+    assert first.state == cold_first.state == core.PLANNING
+    assert first.iterations - settled_at == cold_first.iterations
+    assert first.plan == cold_first.plan
+    for each in (planner, cold):
+        while not each.field.settled:
+            each.field.update()
+    assert np.allclose(planner.field.log_activity(), cold.field.log_activity(), rtol=0.0,
+                       atol=1e-9, equal_nan=True)
+    # a field that has had a target keeps decaying activity: no updates without a goal
+    planner.set_map(corridor_map())  # the same geometry: the field stays
+    planner.cancel_goal()
+    planner.halt = None  # as a map that dropped the goal would leave it
+    before = field.iterations
+    planner.cycle(1)
+    assert not field.inputs_only and field.iterations == before
+
+
 def test_the_spread_runs_on_numba_threads_with_the_same_bits(monkeypatch):
     """``spread_threads`` 0 (the default): the spreading updates ask for numba's threads."""
     from neurodyn_nav.core import kernel

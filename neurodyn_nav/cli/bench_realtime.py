@@ -43,18 +43,21 @@ def core_cold_start():
     planner = Planner(params.field, robot_radius=0.0, horizon=100000)
     planner.set_map(load_map(share_path(f'config/maps/{HOUSE}.yaml')))
     planner.set_pose(*START)
+    for _ in range(10):  # the node's cycles before the goal: the obstacles' input settles
+        planner.cycle()
+    before = planner.field.iterations
     began = time.perf_counter()
     planner.set_goal(*GOAL)
     planner.spread(math.inf)  # what the node's slices run (spread_threads: decision 20)
     field_s = time.perf_counter() - began
+    updates = planner.field.iterations - before
     rollout = planner.field.rollout(planner.present, 100000)
     length = sum(math.dist(planner.field.pose_of(a)[:2], planner.field.pose_of(b)[:2])
                  for a, b in zip(rollout, rollout[1:]))
     began = time.perf_counter()
     optimum = shortest_path_length(planner.field, planner.present)
     dijkstra_s = time.perf_counter() - began
-    return {'updates': planner.field.iterations, 'field_s': field_s,
-            'ms_per_update': 1000.0 * field_s / planner.field.iterations,
+    return {'updates': updates, 'field_s': field_s, 'ms_per_update': 1000.0 * field_s / updates,
             'hops': len(rollout) - 1, 'route_m': length, 'optimum_m': optimum,
             'dijkstra_s': dijkstra_s}
 
@@ -207,10 +210,11 @@ def cold_start_section(core, topics):
         f'{core["updates"] * 0.05:.2f} s |', '',
         'What limits it: the front crosses one hop per update, so the cold start is the number '
         'of hops times the cost of one update of the spreading region (in one process '
-        f'{core["ms_per_update"]:.1f} ms); over topics the slices take 80 % of the time, and a '
-        'fresh process compiles its numba kernel in the background meanwhile (decision 19), '
-        'its numpy twin running the first updates. The 0.3 s target needs about '
-        f'{300.0 / core["updates"]:.1f} ms per update of the spreading front.', '']
+        f"{core['ms_per_update']:.1f} ms); the obstacles' input has settled before the goal "
+        '(the cycles after the map, decision 20), and over topics the slices take up to 95 % '
+        'of the time (`spread_budget`), the node and the probe sharing the two cores. The '
+        f'0.3 s target needs at most {300.0 / core["updates"]:.1f} ms per update of the '
+        'spreading front.', '']
     return '\n'.join(lines) + '\n'
 
 

@@ -165,6 +165,7 @@ class NeuralField:
         self._target = None          # tuple of index arrays (k, iy, ix), or None
         self._target_cell = None     # (ix, iy)
         self._target_heading = None  # k or None (any heading)
+        self._had_target = False  # a target has fed activity (which outlives it) into the field
         self.iterations = 0
         self.update_seconds = 0.0
         self.last_delta = math.inf
@@ -282,6 +283,7 @@ class NeuralField:
         self._mark_target_dirty()
         self._target = (ks, np.full(ks.shape, iy), np.full(ks.shape, ix))
         self._target_cell = (ix, iy)
+        self._had_target = True
         self._mark_target_dirty()
         self._reset_reach()
 
@@ -643,6 +645,17 @@ class NeuralField:
             cols = np.flatnonzero(changed.any(axis=0))
             self._dirty = [y0 + int(rows[0]), y0 + int(rows[-1]) + 1,
                            x0 + int(cols[0]), x0 + int(cols[-1]) + 1]
+
+    @property
+    def inputs_only(self):
+        """
+        Return True while no target has ever fed this field: its activity is the obstacles' own.
+
+        Obstacle neurons are negative and feed nobody (``[x_j]^+``), so the updates of such a
+        field settle within a few steps and then cost nothing (work skipping); a field that has
+        had a target keeps decaying activity, whose updates never stop moving.
+        """
+        return not self._had_target
 
     @property
     def settled(self):

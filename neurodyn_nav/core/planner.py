@@ -480,6 +480,10 @@ class Planner:
                               plan=(present,) if present is not None else (), present=present,
                               reason=reason)
         if self.goal is None:
+            if self.field.inputs_only:
+                # the obstacles' input settles before a goal comes, not in its cold start
+                # (docs/planner.md, decision 20): a few updates, then none (work skipping)
+                self.field.update(updates)
             return PlanStatus(WAITING_FOR_GOAL)
         began = time.perf_counter()
         self.field.update(updates)

@@ -31,8 +31,12 @@ from rclpy.node import Node
 from std_msgs.msg import Bool, Empty
 
 
-#: [s] period of the slices that spread the activity while it has not reached the robot
+#: [s] the longest slice of updates that spreads the activity while it has not reached the
+#: robot: a message waits at most this long for the executor (decision 20)
 SLICE = 0.01
+#: [s] period of the timer that starts the slices (they follow each other once the updates have
+#: taken less than ``spread_budget`` of the time since the spreading began)
+SLICE_POLL = 0.001
 
 
 def _stamp_ns(header) -> int:
@@ -65,7 +69,7 @@ class PlannerNode(Node):
             'updates_per_cycle', 1, 'network updates per cycle', low=1, high=10000,
             read_only=False, on_change=lambda v: setattr(self, '_updates', v))
         self._spread_fraction = params.declare(
-            'spread_budget', 0.8, 'while the activity has not reached the robot (after a goal, '
+            'spread_budget', 0.95, 'while the activity has not reached the robot (after a goal, '
             'a map or a cut front), updates fill this fraction of the time (0: '
             'updates_per_cycle only, the paper; docs/planner.md, decision 20)', low=0.0,
             high=1.0, read_only=False,
@@ -140,7 +144,7 @@ class PlannerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  RELIABLE)
         self._timer = self.create_timer(1.0 / rate, self._cycle)
-        self._spread_timer = self.create_timer(SLICE, self._spread)
+        self._spread_timer = self.create_timer(SLICE_POLL, self._spread)
         self._spread_timer.cancel()  # runs only while the activity spreads (decision 20)
         self._spread_began = self._spread_busy = 0.0
         self.get_logger().info(
@@ -264,16 +268,16 @@ class PlannerNode(Node):
         """
         Spread the activity in slices while it has not reached the robot (decision 20).
 
-        Each tick of the slice timer runs updates for at most ``SLICE`` x ``spread_budget``
-        seconds (at least one), and skips while the updates have taken more than
-        ``spread_budget`` of the time since the spreading began: between two slices the
-        executor takes the messages, so an obstacle waits at most one update. The first
-        command is published as soon as the activity is at the robot; then the timer stops.
+        A tick of the slice timer (every ``SLICE_POLL``) runs updates for at most ``SLICE``
+        seconds (at least one), unless the updates have taken more than ``spread_budget`` of
+        the time since the spreading began: between two slices the executor takes the
+        messages, so a message waits at most one slice. The first command is published as soon
+        as the activity is at the robot; then the timer stops.
         """
         now = time.monotonic()
         if self._spread_busy > self._spread_fraction * (now - self._spread_began):
             return
-        still = self._planner.spread(SLICE * self._spread_fraction)
+        still = self._planner.spread(SLICE)
         self._spread_busy += time.monotonic() - now
         if not still:
             self._spread_timer.cancel()
