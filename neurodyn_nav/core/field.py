@@ -191,8 +191,9 @@ class NeuralField:
             self._free_padded[inner] = True
         self._obstacles_padded = np.zeros(padded[1:], dtype=bool)
         self._reach = np.zeros(padded, dtype=bool)  # support of the present target's activity
-        self._reach_next = None  # the compiled growth's second buffer
+        self._reach_next = None  # the compiled growth's scratch buffer
         self._reach_growing = False
+        self._reach_box = None  # [y0, y1, x0, x1] cells that joined the reach in its last growth
         if obstacles is not None:
             self.set_obstacles(obstacles)
 
@@ -365,6 +366,8 @@ class NeuralField:
             p = self._pad
             tk, tiy, tix = self._target
             self._reach[tk, tiy + p, tix + p] = True
+            ix, iy = self._target_cell
+            self._reach_box = [iy, iy + 1, ix, ix + 1]
         self._reach_growing = self._target is not None
 
     def _grow_reach(self):
@@ -384,13 +387,19 @@ class NeuralField:
         compiled = (ext_kernel.numba_kernel() if self._repr == 'ext'
                     and self.params.kernel in ('auto', 'numba') else None)
         if compiled is not None:  # the same rule, compiled (tested against the numpy form)
+            # only the neighbours of the neurons that joined last can join now
+            y0, y1, x0, x1 = self._reach_box
+            y0, y1 = max(0, y0 - p), min(g.ny, y1 + p)
+            x0, x1 = max(0, x0 - p), min(g.nx, x1 + p)
             spec = self._kernel_spec()
             if self._reach_next is None:
                 self._reach_next = np.zeros_like(self._reach)
-            self._reach_growing = bool(compiled.grow_reach(
-                self._reach, self._reach_next, p, spec['dx'], spec['dy'], spec['k2'], spec['oi'],
-                spec['nslots'], self._free_padded, self._obstacles_padded))
-            self._reach, self._reach_next = self._reach_next, self._reach
+            box = np.zeros(4, dtype=np.int64)
+            self._reach_growing = compiled.grow_reach(
+                self._reach, self._reach_next, p, y0, y1, x0, x1, spec['dx'], spec['dy'],
+                spec['k2'], spec['oi'], spec['nslots'], self._free_padded,
+                self._obstacles_padded, box) > 0
+            self._reach_box = [int(v) for v in box]
             return
         old = self._reach
         new = old.copy()
@@ -402,7 +411,11 @@ class NeuralField:
                 else:
                     plane |= old[k2, p + dy:p + dy + g.ny, p + dx:p + dx + g.nx] & self._free[oi]
         new[:, p:p + g.ny, p:p + g.nx][:, self._obstacles] = False
-        self._reach_growing = bool((new != old).any())
+        joined = (new != old).any(axis=0)[p:p + g.ny, p:p + g.nx]
+        self._reach_growing = bool(joined.any())
+        if self._reach_growing:
+            rows, cols = np.flatnonzero(joined.any(axis=1)), np.flatnonzero(joined.any(axis=0))
+            self._reach_box = [int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1]
         self._reach = new
 
     def in_reach(self, neuron):

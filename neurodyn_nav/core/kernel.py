@@ -89,8 +89,8 @@ def _compile():
         kernel_numba.update_serial(*_warm_args())
         spec = _dummy_spec()
         reach = np.zeros((4, 3, 3), dtype=np.bool_)
-        kernel_numba.grow_reach(reach, reach.copy(), *spec[:1], *spec[5:8], spec[9], spec[10],
-                                *spec[11:13])
+        kernel_numba.grow_reach(reach, reach.copy(), *spec[:5], *spec[5:8], spec[9], spec[10],
+                                *spec[11:13], np.zeros(4, dtype=np.int64))
         _numba_kernel = kernel_numba
     except Exception as error:  # numba missing or unusable: the numpy twin runs
         _numba_error = f'{type(error).__name__}: {error}'

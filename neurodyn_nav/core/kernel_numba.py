@@ -282,36 +282,60 @@ def update_parallel(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, f
 
 
 @numba.njit(**J)
-def grow_reach(old, new, pad, dxs, dys, k2s, ois, nslots, free, obstacles):
+def grow_reach(reach, scratch, pad, y0, y1, x0, x1, dxs, dys, k2s, ois, nslots, free,
+               obstacles, box):
     """
-    Write into ``new`` the reach ``old`` grown by one hop; return True when it grew.
+    Grow ``reach`` by one hop over the cells [y0:y1, x0:x1]; return how many neurons joined.
 
     As ``NeuralField._grow_reach``: a free neuron joins when a neighbour over a connected motion
-    is in the reach; obstacle cells never do. All arrays are padded; the padding stays False.
-    The booleans are read as bytes (bitwise, vectorized).
+    is in the reach; obstacle cells never do. Only neighbours of the neurons that joined in the
+    last growth can join now, so the caller passes their box grown by one motion: the result
+    is the whole grid's. ``scratch`` (the shape of ``reach``) takes the new values first, so
+    that every plane reads the old reach (one hop, as the activity spreads); ``box`` gets the
+    cells that joined (y0, y1, x0, x1). All arrays are padded; the padding stays False. The
+    booleans are read as bytes (bitwise, vectorized).
     """
-    n_theta, hp, wp = old.shape
-    of = old.reshape((n_theta, hp * wp)).view(np.uint8)
-    nf = new.reshape((n_theta, hp * wp)).view(np.uint8)
+    n_theta, hp, wp = reach.shape
+    rf = reach.reshape((n_theta, hp * wp)).view(np.uint8)
+    sf = scratch.reshape((n_theta, hp * wp)).view(np.uint8)
     ff = free.reshape((free.shape[0], hp * wp)).view(np.uint8)
     ob = obstacles.reshape(hp * wp).view(np.uint8)
-    i0 = pad * wp + pad
-    length = (hp - 2 * pad - 1) * wp + wp - 2 * pad  # first to last interior cell, flattened
-    acc = np.empty(length, np.uint8)
-    changed = 0
+    full = x0 == 0 and x1 == wp - 2 * pad
+    n_seg = 1 if full else y1 - y0
+    joined = 0
+    by0, by1, bx0, bx1 = y1, y0, x1, x0
     for k in range(n_theta):
-        own = of[k, i0:i0 + length]
-        for c in range(length):
-            acc[c] = own[c]
-        for s in range(nslots[k]):
-            j0 = i0 + dys[k, s] * wp + dxs[k, s]
-            src = of[k2s[k, s], j0:j0 + length]
-            fr = ff[ois[k, s], i0:i0 + length]
+        for g in range(n_seg):
+            ry0 = y0 if full else y0 + g  # rows of this run
+            ry1 = y1 if full else ry0 + 1
+            i0 = (ry0 + pad) * wp + x0 + pad
+            length = (ry1 - 1 + pad) * wp + x1 + pad - i0
+            own = rf[k, i0:i0 + length]
+            out = sf[k, i0:i0 + length]
             for c in range(length):
-                acc[c] |= src[c] & fr[c]
-        out = nf[k, i0:i0 + length]
-        for c in range(length):
-            value = acc[c] & (ob[i0 + c] ^ np.uint8(1))
-            out[c] = value
-            changed += np.int64(value != own[c])
-    return changed > 0
+                out[c] = own[c]
+            for s in range(nslots[k]):
+                j0 = i0 + dys[k, s] * wp + dxs[k, s]
+                src = rf[k2s[k, s], j0:j0 + length]
+                fr = ff[ois[k, s], i0:i0 + length]
+                for c in range(length):
+                    out[c] |= src[c] & fr[c]
+            count = 0
+            for c in range(length):
+                value = out[c] & (ob[i0 + c] ^ np.uint8(1))
+                out[c] = value
+                count += np.int64(value != own[c])
+            if count:
+                joined += count
+                for c in range(length):
+                    if out[c] != own[c]:
+                        iy, ix = (i0 + c) // wp - pad, (i0 + c) % wp - pad
+                        by0, by1 = min(by0, iy), max(by1, iy + 1)
+                        bx0, bx1 = min(bx0, ix), max(bx1, ix + 1)
+    for k in range(n_theta):  # every plane has read the old reach: write the new one
+        for iy in range(y0, y1):
+            i0 = (iy + pad) * wp + x0 + pad
+            for i in range(i0, i0 + x1 - x0):
+                rf[k, i] = sf[k, i]
+    box[0], box[1], box[2], box[3] = by0, by1, bx0, bx1
+    return joined
