@@ -105,6 +105,42 @@ def test_extended_exponent_never_underflows_on_a_700_hop_corridor(name):
     assert field.next_location((0, 1, 2)) == (0, 1, 3)
 
 
+@pytest.mark.parametrize('hint', ['kept', 'wrong'])
+def test_the_front_hint_never_changes_a_bit(hint):
+    """
+    A neuron at zero takes its terms relative to the front's block, a hint (decision 19).
+
+    Along a serpentine of about 300 hops (the front crosses more than a dozen exponent blocks),
+    with the hint the kernel keeps and with one always three blocks above the front (every
+    neuron of the front then takes the general rule), the numba kernel gives the numpy twin's
+    bits at every update.
+    """
+    assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
+    geometry = GridGeometry(50, 32, 1.0, 0.0, 0.0)
+    walls = np.zeros((32, 50), dtype=bool)
+    for index, row in enumerate(range(3, 32, 6)):  # the gaps at alternate ends
+        walls[row, :47] = walls[row, 3:] = True
+        walls[row, 47:] = index % 2 == 1
+        walls[row, :3] = index % 2 == 0
+    fields = {name: NeuralField(geometry, FieldParams(kernel=name), obstacles=walls)
+              for name in ('numba', 'numpy')}
+    for field in fields.values():
+        field.set_target(1.5, 1.5)
+    blocks = {0}
+    for step in range(340):
+        if hint == 'wrong':
+            fields['numba']._kernel_spec()['e_front'] = min(blocks) + 3 * 64
+        for field in fields.values():
+            field.update()
+        numba, twin = fields['numba'], fields['numpy']
+        assert np.array_equal(numba._state, twin._state), step
+        assert np.array_equal(numba._exponent, twin._exponent), step
+        assert numba.last_delta == twin.last_delta and numba._dirty == twin._dirty, step
+        blocks.update(np.unique(numba._exponent[numba._state > 0]).tolist())
+    assert len(blocks) >= 12, sorted(blocks)
+    assert np.isfinite(fields['numba'].log_activity()[:, 30, 1]).any()  # the far end
+
+
 @pytest.mark.parametrize('name', ['numpy', 'logsumexp', 'numba'])
 def test_work_skipping_is_exact_with_skip_tol_0(name):
     geometry = GridGeometry(40, 30, 1.0, 0.0, 0.0)

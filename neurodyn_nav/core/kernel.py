@@ -155,7 +155,7 @@ def _workspace(n_theta, size, spec=None):
     work = spec.get('_work') if spec is not None else None
     if work is None or work[0].shape != (n_theta, size):
         work = (np.empty((n_theta, size)), np.empty((n_theta, size), dtype=np.int32),
-                np.empty((n_theta, 8)))
+                np.empty((n_theta, 9)))
         if spec is not None:
             spec['_work'] = work
     return work
@@ -165,7 +165,7 @@ def _dummy_spec():
     one = np.zeros((4, 1), dtype=np.int64)
     return (1, 0, 1, 0, 1, one, one, one, np.ones((4, 1)), one, np.ones(4, dtype=np.int64),
             np.zeros((1, 3, 3), dtype=np.bool_), np.zeros((3, 3), dtype=np.bool_),
-            -2, 0, 0, 0.5, 0.05, 100.0, 0.0, 1.0, 1.0, np.zeros(2), np.zeros(6, dtype=np.int64))
+            -2, 0, 0, 0.5, 0.05, 100.0, 0.0, 1.0, 1.0, 0, np.zeros(2), np.zeros(7, dtype=np.int64))
 
 
 TWO64 = math.ldexp(1.0, 64)
@@ -268,7 +268,7 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
     """
     y0, y1, x0, x1 = box
     ratios = np.zeros(2)
-    counts = np.zeros(6, dtype=np.int64)
+    counts = np.zeros(7, dtype=np.int64)
     skip_tol = spec['skip_tol']
     lo, hi = math.exp(-skip_tol), math.exp(skip_tol)
     args = (m, e, spec['pad'], y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
@@ -281,10 +281,12 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
     else:
         n_theta, pad = m.shape[0], spec['pad']
         work = _workspace(n_theta, m.shape[1] * m.shape[2], spec)
+        if 'e_front' not in spec:  # the block of the input E: the first front's
+            spec['e_front'] = 64 * ((math.frexp(spec['E'])[1] - 1) // 64)
         args = (m, e, pad, y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
                 spec['oi'], spec['nslots'], spec['free_padded'], spec['obstacles_padded'],
                 spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'],
-                spec['E'], skip_tol, lo, hi, ratios, counts) + work
+                spec['E'], skip_tol, lo, hi, spec['e_front'], ratios, counts) + work
         if (spec.get('threads', 1) != 1 and n_theta * (y1 - y0) * (x1 - x0) >= PARALLEL_NEURONS
                 and parallel_ready(wait=wait) and _parallel_lock.acquire(blocking=False)):
             # numba's workqueue layer takes one launch at a time: a second thread runs serially
@@ -294,6 +296,8 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
                 _parallel_lock.release()
         else:
             kernel.update_serial(*args)
+        if counts[0] > 0:  # the front's block, a hint for the next update (its neurons at zero)
+            spec['e_front'] = int(counts[6])
     rmax, rmin = float(ratios[0]), float(ratios[1])
     delta = 0.0
     if rmax > 0.0:

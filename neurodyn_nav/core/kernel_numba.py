@@ -10,9 +10,11 @@ Each heading plane is one task (:func:`plane`): motion by motion, as a plain ste
 contiguous memory (the padded plane flattened: a box as wide as the grid is one run, the padding
 columns between its rows computed as zeros; a narrower box row by row). Every term is scaled
 relative to the neuron's own exponent block, which is exact when the neighbour's block is the
-same or next (a factor 1 or ``2**+-64``, branch-free); the other neurons of the run (a new
-front, an input far from the neuron's block, a result outside the next blocks) are recomputed by
-the general rule of the numpy twin (:func:`general_rule`). The statistics are reduced per run;
+same or next (a factor 1 or ``2**+-64``, branch-free); a neuron at zero takes the block of the
+front instead (a hint from the last update: the exact scaling gives the same bits from any
+block within one of the terms'). The other neurons of the run (an input or a neighbour beyond
+the next blocks, a result outside them) are recomputed by the general rule of the numpy twin
+(:func:`general_rule`). The statistics are reduced per run;
 the ratios, positive, as int64 bit patterns (which order as the floats do, and vectorize), and
 booleans are read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel`
 on numba's threads (``prange``); both write the planes' results only after every plane has read
@@ -72,13 +74,15 @@ def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_targ
 
 @numba.njit(**J)
 def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-          target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats):
+          target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats):
     """
     Compute the new values of plane ``k`` over the box into ``out_m[k]``, ``out_e[k]``.
 
     ``m``, ``e``, ``free`` (per offset) and ``obstacles`` are padded; ``out_*[k]`` is indexed as
     the flattened padded plane. ``stats[k]`` gets (largest and smallest ratio, new positives,
-    moved, moved box y0, y1, x0, x1).
+    moved, moved box y0, y1, x0, x1, largest exponent of a new positive). A neuron at zero
+    takes its terms relative to block ``e_front`` (the front's block, a hint: a neighbour
+    outside the next blocks sends it to the general rule, which gives the same bits).
     """
     n_theta, hp, wp = m.shape
     nx = wp - 2 * pad
@@ -90,6 +94,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     n_seg = 1 if full else y1 - y0
     size = (y1 - y0) * wp if full else x1 - x0
     lateral = np.empty(size)
+    eref = np.empty(size, dtype=np.int64)  # the block the neuron's terms are relative to
     bad = np.empty(size, dtype=np.uint8)
     slow_at = np.empty(size, dtype=np.uint8)
     hit_at = np.empty(size, dtype=np.uint8)
@@ -102,6 +107,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
     rmax, rmin = -1.0, math.inf
     new_positive, moved = 0, 0
+    front = np.int64(ZERO_EXP)
     my0, my1, mx0, mx1 = y1, y0, x1, x0
     ns = nslots[k]
     target_i = (ty + pad) * wp + tx + pad if (target_k == -1 or target_k == k) else -1
@@ -116,6 +122,8 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             bad[c] = 0
         ei_run = ek[i0:i0 + length]
         mi_run = mk[i0:i0 + length]
+        for c in range(length):  # a neuron at zero: the front's block (its own is ZERO_EXP)
+            eref[c] = ei_run[c] if mi_run[c] != 0.0 else e_front
         for s in range(ns):
             k2, oi, weight = k2s[k, s], ois[k, s], ws[k, s]
             j0 = i0 + dys[k, s] * wp + dxs[k, s]
@@ -124,7 +132,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             fr = ff[oi, i0:i0 + length]
             for c in range(length):
                 mj = src[c]
-                d = srce[c] - ei_run[c]
+                d = srce[c] - eref[c]
                 ok = np.uint8(mj > 0.0) & fr[c]
                 f = 1.0 if d == 0 else (TWO64 if d == 64 else INV64)
                 lateral[c] += (weight * mj) * f if ok else 0.0
@@ -133,7 +141,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         target_c = target_i - i0
         any_slow = False
         for c in range(length):
-            mi, ei = mi_run[c], ei_run[c]
+            mi, ei = mi_run[c], eref[c]
             d = e_block - ei
             fe_in = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
             is_target = c == target_c
@@ -149,8 +157,8 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             ne = ei - 64 if up else (ei + 64 if down else ei)
             zero = (value == 0.0) & (mi == 0.0)
             ne = ZERO_EXP if zero else ne
-            slow = (bad[c] != 0) | (((is_target | is_obstacle) & (fe_in == 0.0)) | ~(
-                zero | up | down | ((1.0 <= size_) & (size_ < TWO64))) | ((mi == 0.0) & ~zero))
+            slow = (bad[c] != 0) | ((is_target | is_obstacle) & (fe_in == 0.0)) | ~(
+                zero | up | down | ((1.0 <= size_) & (size_ < TWO64)))
             omk[i0 + c] = nm
             oek[i0 + c] = ne
             slow_at[c] = np.uint8(slow)
@@ -163,7 +171,9 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             differ = (nm != mi) | (ne != ei)
             pos_new = nm > 0.0
             pos_old = mi > 0.0
-            new_positive += np.int64(differ & pos_new & (not pos_old) & fast)
+            born = differ & pos_new & (not pos_old) & fast
+            new_positive += np.int64(born)
+            front = max(front, np.int64(ne) if born else np.int64(ZERO_EXP))
             dd = ne - ei  # 0 or +-64 for a fast neuron that is not zero
             scale = (1.0 if dd == 0 else TWO64) if dd >= 0 else INV64
             ratio = (nm * scale) / mi  # x_new / x_old: > 0 where the sign is kept
@@ -190,7 +200,9 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
                 omk[i] = nm
                 oek[i] = ne
                 differ = nm != mi or ne != ei
-                new_positive += 1 if differ and nm > 0.0 and not mi > 0.0 else 0
+                if differ and nm > 0.0 and not mi > 0.0:
+                    new_positive += 1
+                    front = max(front, np.int64(ne))
                 same_sign = (nm > 0.0 and mi > 0.0) or (nm < 0.0 and mi < 0.0)
                 dd = ne - ei
                 q = nm / mi if same_sign else 0.0
@@ -230,6 +242,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     stats[k, 0], stats[k, 1] = rmax, rmin
     stats[k, 2], stats[k, 3] = new_positive, moved
     stats[k, 4], stats[k, 5], stats[k, 6], stats[k, 7] = my0, my1, mx0, mx1
+    stats[k, 8] = front
 
 
 @numba.njit(**J)
@@ -246,8 +259,10 @@ def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats):
                 ef[k, i] = out_e[k, i]
     rmax, rmin = -1.0, math.inf
     new_positive, moved = 0, 0
+    front = ZERO_EXP
     my0, my1, mx0, mx1 = y1, y0, x1, x0
     for k in range(n_theta):
+        front = max(front, int(stats[k, 8]))
         rmax = max(rmax, stats[k, 0])
         rmin = min(rmin, stats[k, 1])
         new_positive += int(stats[k, 2])
@@ -257,27 +272,28 @@ def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats):
     ratios[0], ratios[1] = rmax, rmin
     counts[0], counts[1] = new_positive, moved
     counts[2], counts[3], counts[4], counts[5] = my0, my1, mx0, mx1
+    counts[6] = front
 
 
 @numba.njit(**J)
 def update_serial(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-                  target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios, counts, out_m,
-                  out_e, stats):
+                  target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, ratios, counts,
+                  out_m, out_e, stats):
     """One update, the heading planes in turn (see the module's docstring)."""
     for k in range(m.shape[0]):
         plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats)
+              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
     finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
 
 
 @numba.njit(parallel=True, **J)
 def update_parallel(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free,
-                    obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
-                    counts, out_m, out_e, stats):
+                    obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front,
+                    ratios, counts, out_m, out_e, stats):
     """One update, the heading planes on numba's threads; the same results as update_serial."""
     for k in prange(m.shape[0]):
         plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, out_m, out_e, stats)
+              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
     finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
 
 
