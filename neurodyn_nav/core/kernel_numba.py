@@ -31,7 +31,7 @@ import numpy as np
 J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
 
 
-@numba.njit(**J)
+@numba.njit(inline='always', **J)  # a call per neuron cost about as much as the rule
 def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_target,
                  is_obstacle, decay, gain, E, e_block):
     """Return ``(m, e)`` of neuron (k, iy, ix), every term relative to the largest block."""
