@@ -195,7 +195,9 @@ def cold_start_section(core, topics):
         'process with the packaged parameters (20 cycles/s, spreading slices, decision 20 of '
         'docs/planner.md), the goal published by a probe once the process has its map, the '
         'time to the first `command_pose`; each cold start a fresh process (no activity of an '
-        'earlier goal; its numba kernel compiles in the background meanwhile, decision 19).',
+        'earlier goal), the goal 3 s after the process has subscribed (by then its numba kernel '
+        'has loaded from the cache in the background, about 1 s, decision 19, and its cycles '
+        "have settled the obstacles' input, decision 20).",
         '',
         '| measure | value |', '|---|---|',
         f'| goal to first command over topics ({len(colds)} runs) | median '
