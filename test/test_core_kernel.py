@@ -111,8 +111,8 @@ def test_the_front_hint_never_changes_a_bit(hint):
     A neuron at zero takes its terms relative to the front's block, a hint (decision 19).
 
     Along a serpentine of about 300 hops (the front crosses more than a dozen exponent blocks),
-    with the hint the kernel keeps and with one always three blocks above the front (every
-    neuron of the front then takes the general rule), the numba kernel gives the numpy twin's
+    with the hint the kernel keeps and with one always three blocks above the front (most
+    neurons of the front then take the general rule), the numba kernel gives the numpy twin's
     bits at every update.
     """
     assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()

@@ -156,9 +156,9 @@ def test_the_obstacles_settle_before_the_goal_and_then_cost_nothing():
     field = planner.field
     for _ in range(10):
         assert planner.cycle(1).state == core.WAITING_FOR_GOAL
-    settled_at = field.iterations
-    assert 0 < settled_at <= 10
-    assert field._update_box() is None  # nothing left to recompute: the cycles cost nothing
+    settled_at = field.iterations  # the updates the cycles ran: only those with work to do
+    assert 2 <= settled_at <= 5
+    assert field._update_box() is None and not field.inputs_unsettled  # nothing left to do
     activity = field.activity()
     assert (activity[:, field.obstacles] < 0.0).all()
     assert (activity[:, ~field.obstacles] == 0.0).all()
@@ -185,7 +185,13 @@ def test_the_obstacles_settle_before_the_goal_and_then_cost_nothing():
     planner.halt = None  # as a map that dropped the goal would leave it
     before = field.iterations
     planner.cycle(1)
-    assert not field.inputs_only and field.iterations == before
+    assert not field.inputs_unsettled and field.iterations == before
+    # the paper's plain form has no work skipping: no updates without a goal, as before
+    plain = Planner(FieldParams(log_domain=False))
+    plain.set_map(corridor_map())
+    for _ in range(3):
+        assert plain.cycle(1).state == core.WAITING_FOR_GOAL
+    assert plain.field.iterations == 0
 
 
 def test_the_spread_runs_on_numba_threads_with_the_same_bits(monkeypatch):

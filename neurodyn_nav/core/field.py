@@ -165,7 +165,7 @@ class NeuralField:
         self._target = None          # tuple of index arrays (k, iy, ix), or None
         self._target_cell = None     # (ix, iy)
         self._target_heading = None  # k or None (any heading)
-        self._had_target = False  # a target has fed activity (which outlives it) into the field
+        self._fed = False  # a target (or set_log_activity) has given activity that outlives it
         self.iterations = 0
         self.update_seconds = 0.0
         self.last_delta = math.inf
@@ -284,7 +284,7 @@ class NeuralField:
         self._mark_target_dirty()
         self._target = (ks, np.full(ks.shape, iy), np.full(ks.shape, ix))
         self._target_cell = (ix, iy)
-        self._had_target = True
+        self._fed = True
         self._mark_target_dirty()
         self._reset_reach()
 
@@ -482,6 +482,7 @@ class NeuralField:
             self._negative[...] = False
         else:
             self._state[inner] = np.exp(log_x)
+        self._fed = True
         self.touch()
 
     def touch(self):
@@ -660,15 +661,22 @@ class NeuralField:
                            x0 + int(cols[0]), x0 + int(cols[-1]) + 1]
 
     @property
-    def inputs_only(self):
+    def inputs_unsettled(self):
         """
-        Return True while no target has ever fed this field: its activity is the obstacles' own.
+        Return True while an update would still move a field that has only its obstacles' input.
 
-        Obstacle neurons are negative and feed nobody (``[x_j]^+``), so the updates of such a
-        field settle within a few steps and then cost nothing (work skipping); a field that has
-        had a target keeps decaying activity, whose updates never stop moving.
+        Obstacle neurons are negative and feed nobody (``[x_j]^+``), so the updates of a field
+        that no target has ever fed settle within a few steps (4 on the house) and then have
+        nothing to recompute (work skipping, the log-domain forms). False once a target has fed
+        it (its decaying activity never stops moving), in the plain form (no work skipping:
+        every update costs a full sweep), and while the numba kernel is loading (the numpy
+        twin would take the whole grid in the caller's thread; nothing waits for this).
         """
-        return not self._had_target
+        if self._fed or self._repr == 'plain' or self._dirty is None:
+            return False
+        return not (self._repr == 'ext' and self.params.kernel in ('auto', 'numba')
+                    and ext_kernel.numba_kernel() is None and ext_kernel.numba_error() is None
+                    and ext_kernel.numba_available())
 
     @property
     def settled(self):

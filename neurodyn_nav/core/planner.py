@@ -480,7 +480,7 @@ class Planner:
                               plan=(present,) if present is not None else (), present=present,
                               reason=reason)
         if self.goal is None:
-            if self.field.inputs_only:
+            if self.field.inputs_unsettled:
                 # the obstacles' input settles before a goal comes, not in its cold start
                 # (docs/planner.md, decision 20): a few updates, then none (work skipping)
                 self.field.update(updates)

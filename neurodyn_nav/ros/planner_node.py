@@ -32,7 +32,7 @@ from std_msgs.msg import Bool, Empty
 
 
 #: [s] the longest slice of updates that spreads the activity while it has not reached the
-#: robot: a message waits at most this long for the executor (decision 20)
+#: robot: the executor takes the messages between two slices (decision 20)
 SLICE = 0.01
 #: [s] period of the timer that starts the slices (they follow each other once the updates have
 #: taken less than ``spread_budget`` of the time since the spreading began)
@@ -271,10 +271,14 @@ class PlannerNode(Node):
         A tick of the slice timer (every ``SLICE_POLL``) runs updates for at most ``SLICE``
         seconds (at least one), unless the updates have taken more than ``spread_budget`` of
         the time since the spreading began: between two slices the executor takes the
-        messages, so a message waits at most one slice. The first command is published as soon
-        as the activity is at the robot; then the timer stops.
+        messages (rclpy serves ready timers first, so a message may wait two slices). The first
+        command is published as soon as the activity is at the robot; then the timer stops, as
+        it does when ``spread_budget`` is set to 0 meanwhile.
         """
         now = time.monotonic()
+        if self._spread_fraction <= 0.0 or not self._planner.spreading():
+            self._spread_timer.cancel()  # set to 0 meanwhile, or done by the steady cycle
+            return
         if self._spread_busy > self._spread_fraction * (now - self._spread_began):
             return
         still = self._planner.spread(SLICE)
