@@ -387,7 +387,7 @@ def main(argv=None):
               f'{figures["wall_time_s"]:.2f} s', flush=True)
     from neurodyn_nav.cli import bench_realtime as realtime  # issue 10: cold start, reaction
     out['cold_start'] = realtime.core_cold_start()
-    out['topics'] = realtime.over_topics()
+    out['topics'] = realtime.over_topics(cold_starts=6)  # a shared machine: a sturdier median
     write_section(docs / 'benchmarks.md', 'cold start',
                   realtime.cold_start_section(out['cold_start'], out['topics']))
     write_section(docs / 'benchmarks.md', 'reaction over topics',

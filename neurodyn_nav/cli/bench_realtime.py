@@ -364,8 +364,9 @@ def headline_section(out):
     label = {'numba': 'ext numba', 'auto': 'ext numba', 'numpy': 'ext numpy',
              'logsumexp': 'log-sum-exp'}.get(default, default)
     rows = [('cold start, goal to first command, house (over topics)', '<= 0.3 s',
-             f'{statistics.median(colds):.2f} s median of {len(colds)} '
-             f'({core["hops"]} hops, {core["ms_per_update"]:.1f} ms per update)'
+             f'{statistics.median(colds):.2f} s median of {len(colds)} (best {min(colds):.2f} s, '
+             f'worst {max(colds):.2f} s; {core["hops"]} hops, {core["ms_per_update"]:.1f} ms per '
+             'update)'
              if colds else 'not measured')]
     if topics['reaction_ms']:
         rows.append(('obstacle reaction over topics, median / worst', '<= 10 ms / <= 25 ms',
