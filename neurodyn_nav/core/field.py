@@ -192,6 +192,7 @@ class NeuralField:
         self._obstacles_padded = np.zeros(padded[1:], dtype=bool)
         self._reach = np.zeros(padded, dtype=bool)  # support of the present target's activity
         self._reach_next = None  # the compiled growth's scratch buffer
+        self._reach_joined = np.zeros(4, dtype=np.int64)  # its box of the neurons that joined
         self._reach_growing = False
         self._reach_box = None  # [y0, y1, x0, x1] cells that joined the reach in its last growth
         if obstacles is not None:
@@ -394,12 +395,11 @@ class NeuralField:
             spec = self._kernel_spec()
             if self._reach_next is None:
                 self._reach_next = np.zeros_like(self._reach)
-            box = np.zeros(4, dtype=np.int64)
             self._reach_growing = compiled.grow_reach(
                 self._reach, self._reach_next, p, y0, y1, x0, x1, spec['dx'], spec['dy'],
                 spec['k2'], spec['oi'], spec['nslots'], self._free_padded,
-                self._obstacles_padded, box) > 0
-            self._reach_box = [int(v) for v in box]
+                self._obstacles_padded, self._reach_joined) > 0
+            self._reach_box = self._reach_joined.tolist()
             return
         old = self._reach
         new = old.copy()

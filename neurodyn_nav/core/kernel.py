@@ -172,6 +172,11 @@ TWO64 = math.ldexp(1.0, 64)
 INV64 = math.ldexp(1.0, -64)
 
 
+def exponent_block(value):
+    """Return the exponent block (a multiple of 64) of a positive float ``value``."""
+    return 64 * ((math.frexp(value)[1] - 1) // 64)
+
+
 def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, use_free,
                   obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, ratios,
                   counts):
@@ -183,7 +188,7 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
     scales relative to the neuron's own block where that is exact) in every bit.
     """
     n_theta = m.shape[0]
-    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
+    e_block = exponent_block(E)
     region = (slice(pad + y0, pad + y1), slice(pad + x0, pad + x1))
     obst = obstacles[y0:y1, x0:x1]
     any_obstacle = bool(obst.any())
@@ -282,7 +287,7 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
         n_theta, pad = m.shape[0], spec['pad']
         work = _workspace(n_theta, m.shape[1] * m.shape[2], spec)
         if 'e_front' not in spec:  # the block of the input E: the first front's
-            spec['e_front'] = 64 * ((math.frexp(spec['E'])[1] - 1) // 64)
+            spec['e_front'] = exponent_block(spec['E'])
         args = (m, e, pad, y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
                 spec['oi'], spec['nslots'], spec['free_padded'], spec['obstacles_padded'],
                 spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'],
