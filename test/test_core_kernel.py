@@ -105,15 +105,16 @@ def test_extended_exponent_never_underflows_on_a_700_hop_corridor(name):
     assert field.next_location((0, 1, 2)) == (0, 1, 3)
 
 
-@pytest.mark.parametrize('hint', ['kept', 'wrong'])
+@pytest.mark.parametrize('hint', ['kept', 'off', 'far'])
 def test_the_front_hint_never_changes_a_bit(hint):
     """
     A neuron at zero takes its terms relative to the front's block, a hint (decision 19).
 
     Along a serpentine of about 300 hops (the front crosses more than a dozen exponent blocks),
-    with the hint the kernel keeps and with one always three blocks above the front (most
-    neurons of the front then take the general rule), the numba kernel gives the numpy twin's
-    bits at every update.
+    with the hint the kernel keeps, with one always three blocks above the front (within the
+    window: the fast path from another block) and with one eight blocks above (beyond the
+    window: the neurons of the front take the general rule), the numba kernel gives the numpy
+    twin's bits at every update.
     """
     assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
     geometry = GridGeometry(50, 32, 1.0, 0.0, 0.0)
@@ -128,8 +129,9 @@ def test_the_front_hint_never_changes_a_bit(hint):
         field.set_target(1.5, 1.5)
     blocks = {0}
     for step in range(340):
-        if hint == 'wrong':
-            fields['numba']._kernel_spec()['e_front'] = min(blocks) + 3 * 64
+        if hint != 'kept':
+            above = 3 if hint == 'off' else 8
+            fields['numba']._kernel_spec()['e_front'] = min(blocks) + above * 64
         for field in fields.values():
             field.update()
         numba, twin = fields['numba'], fields['numpy']
@@ -139,6 +141,37 @@ def test_the_front_hint_never_changes_a_bit(hint):
         blocks.update(np.unique(numba._exponent[numba._state > 0]).tolist())
     assert len(blocks) >= 12, sorted(blocks)
     assert np.isfinite(fields['numba'].log_activity()[:, 30, 1]).any()  # the far end
+
+
+def test_neighbours_at_the_edge_of_the_window_give_the_twins_bits():
+    """
+    Neighbours 384 to 4096 binary orders apart: the fast path up to the window, then the rule.
+
+    Each row of the landscape falls by a fixed number of binary orders per cell (one row per
+    step, on both sides of ``WINDOW``); the numba kernel and the numpy twin agree in every bit
+    over several updates, and no activity is lost (finite wherever it was).
+    """
+    from neurodyn_nav.core import kernel_numba
+    assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
+    window = kernel_numba.WINDOW
+    steps = [384, window - 64, window, window + 64, 960, 1024, 4096]
+    geometry = GridGeometry(8, len(steps), 1.0, 0.0, 0.0)
+    ix = np.arange(8)[None, None, :]
+    orders = np.array(steps, dtype=float)[None, :, None] * ix
+    log_x = np.broadcast_to(-orders * math.log(2.0), (24, len(steps), 8)).copy()
+    fields = {name: NeuralField(geometry, FieldParams(kernel=name)) for name in ('numba', 'numpy')}
+    for field in fields.values():
+        field.set_target(0.5, 0.5)
+        field.set_log_activity(log_x)
+    for step in range(4):
+        for field in fields.values():
+            field.touch()
+            field.update()
+        numba, twin = fields['numba'], fields['numpy']
+        assert np.array_equal(numba._state, twin._state), step
+        assert np.array_equal(numba._exponent, twin._exponent), step
+        assert numba.last_delta == twin.last_delta, step
+    assert np.isfinite(fields['numba'].log_activity()).all()
 
 
 @pytest.mark.parametrize('name', ['numpy', 'logsumexp', 'numba'])

@@ -8,13 +8,14 @@ module but :func:`neurodyn_nav.core.kernel.start_compile`'s thread.
 
 Each heading plane is one task (:func:`plane`): motion by motion, as a plain stencil over
 contiguous memory (the padded plane flattened: a box as wide as the grid is one run, the padding
-columns between its rows computed as zeros; a narrower box row by row). Every term is scaled
-relative to the neuron's own exponent block, which is exact when the neighbour's block is the
-same or next (a factor 1 or ``2**+-64``, branch-free); a neuron at zero takes the block of the
-front instead (a hint from the last update: the exact scaling gives the same bits from any
-block within one of the terms'). The other neurons of the run (an input or a neighbour beyond
-the next blocks, a result outside them) are recomputed by the general rule of the numpy twin
-(:func:`general_rule`). The statistics are reduced per run;
+columns between its rows computed as zeros; a narrower box row by row; two motions per pass).
+Every term is scaled relative to the neuron's own exponent block by a power of two built from
+its bits (:func:`as_float`, branch-free), which gives the general rule's bits wherever every
+term is within :data:`WINDOW` binary orders of that block (no scaled product leaves the normal
+range); a neuron at zero takes the block of the front instead (a hint from the last update).
+The other neurons of the run (a neighbour beyond the window, an input or a result outside the
+next blocks) are recomputed by the general rule of the numpy twin (:func:`general_rule`). The
+statistics are reduced per run;
 the ratios, positive, as int64 bit patterns (which order as the floats do, and vectorize), and
 booleans are read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel`
 on numba's threads (``prange``); both write the planes' results only after every plane has read
@@ -23,12 +24,36 @@ the old state (a Jacobi update). :func:`grow_reach` is the field's reach rule (d
 
 import math
 
+from llvmlite import ir
 from neurodyn_nav.core.kernel import INV64, TWO64, ZERO_EXP
 import numba
 from numba import prange
+from numba.core import types
+from numba.extending import intrinsic
 import numpy as np
 
 J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
+#: A term within this many binary orders of its neuron's reference block takes the fast path: in
+#: the general rule (reference = the largest block among the terms, at most twice this above the
+#: smallest) and here every scaled product stays a normal float64, so both give the same bits.
+WINDOW = 448
+BIAS = np.int64(1023)  # the exponent bias of float64
+
+
+@intrinsic
+def as_bits(typingctx, value):
+    """Reinterpret a float64 as an int64 (positive floats order as their bit patterns do)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def as_float(typingctx, bits):
+    """Reinterpret an int64 as a float64; the bits ``(d + 1023) << 52`` give ``2**d`` exactly."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())  # one instruction; it vectorizes
+    return types.float64(types.int64), codegen
 
 
 @numba.njit(inline='always', **J)  # a call per neuron cost about as much as the rule
@@ -82,7 +107,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     the flattened padded plane. ``stats[k]`` gets (largest and smallest ratio, new positives,
     moved, moved box y0, y1, x0, x1, largest exponent of a new positive). A neuron at zero
     takes its terms relative to block ``e_front`` (the front's block, a hint: a neighbour
-    outside the next blocks sends it to the general rule, which gives the same bits).
+    outside the window sends it to the general rule, which gives the same bits).
     """
     n_theta, hp, wp = m.shape
     nx = wp - 2 * pad
@@ -98,10 +123,6 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     bad = np.empty(size, dtype=np.uint8)
     slow_at = np.empty(size, dtype=np.uint8)
     hit_at = np.empty(size, dtype=np.uint8)
-    rhi = np.empty(size)
-    rlo = np.empty(size)
-    ihi = rhi.view(np.int64)
-    ilo = rlo.view(np.int64)
     ihi_max = np.int64(0)  # ratios are > 0: their bit patterns order as they do
     ilo_min = np.int64(0x7FF0000000000000)  # inf
     e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
@@ -124,7 +145,27 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         mi_run = mk[i0:i0 + length]
         for c in range(length):  # a neuron at zero: the front's block (its own is ZERO_EXP)
             eref[c] = ei_run[c] if mi_run[c] != 0.0 else e_front
-        for s in range(ns):
+        for s in range(0, ns - 1, 2):  # two motions per pass: fewer passes over lateral
+            ka, oa, wa = k2s[k, s], ois[k, s], ws[k, s]
+            kb, ob, wb = k2s[k, s + 1], ois[k, s + 1], ws[k, s + 1]
+            ja = i0 + dys[k, s] * wp + dxs[k, s]
+            jb = i0 + dys[k, s + 1] * wp + dxs[k, s + 1]
+            ma, ea, fa = mf[ka, ja:ja + length], ef[ka, ja:ja + length], ff[oa, i0:i0 + length]
+            mb, eb, fb = mf[kb, jb:jb + length], ef[kb, jb:jb + length], ff[ob, i0:i0 + length]
+            for c in range(length):
+                r = eref[c]
+                mj = ma[c]
+                d = np.int64(ea[c]) - r
+                ok = (mj > 0.0) & (fa[c] != 0)
+                total = lateral[c] + ((wa * mj) * as_float((d + BIAS) << 52) if ok else 0.0)
+                far = ok & ((d > WINDOW) | (d < -WINDOW))
+                mj = mb[c]
+                d = np.int64(eb[c]) - r
+                ok = (mj > 0.0) & (fb[c] != 0)
+                lateral[c] = total + ((wb * mj) * as_float((d + BIAS) << 52) if ok else 0.0)
+                bad[c] |= np.uint8(far | (ok & ((d > WINDOW) | (d < -WINDOW))))
+        if ns % 2:
+            s = ns - 1
             k2, oi, weight = k2s[k, s], ois[k, s], ws[k, s]
             j0 = i0 + dys[k, s] * wp + dxs[k, s]
             src = mf[k2, j0:j0 + length]
@@ -132,14 +173,14 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             fr = ff[oi, i0:i0 + length]
             for c in range(length):
                 mj = src[c]
-                d = srce[c] - eref[c]
-                ok = np.uint8(mj > 0.0) & fr[c]
-                f = 1.0 if d == 0 else (TWO64 if d == 64 else INV64)
-                lateral[c] += (weight * mj) * f if ok else 0.0
-                bad[c] |= ok & np.uint8((d != 0) & (d != 64) & (d != -64))
+                d = np.int64(srce[c]) - eref[c]
+                ok = (mj > 0.0) & (fr[c] != 0)
+                lateral[c] += (weight * mj) * as_float((d + BIAS) << 52) if ok else 0.0
+                bad[c] |= np.uint8(ok & ((d > WINDOW) | (d < -WINDOW)))
         obst = of[i0:i0 + length]
         target_c = target_i - i0
         any_slow = False
+        seg_moved = 0
         for c in range(length):
             mi, ei = mi_run[c], eref[c]
             d = e_block - ei
@@ -163,31 +204,26 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             oek[i0 + c] = ne
             slow_at[c] = np.uint8(slow)
             any_slow = any_slow | slow
-        seg_moved = 0
-        for c in range(length):  # the statistics of the fast neurons
-            mi, ei = mi_run[c], ei_run[c]
-            nm, ne = omk[i0 + c], oek[i0 + c]
-            fast = slow_at[c] == 0
-            differ = (nm != mi) | (ne != ei)
+            ei0 = ei_run[c]  # the statistics of a fast neuron (a slow one's come below)
+            fast = not slow
+            differ = (nm != mi) | (ne != ei0)
             pos_new = nm > 0.0
             pos_old = mi > 0.0
             born = differ & pos_new & (not pos_old) & fast
             new_positive += np.int64(born)
             front = max(front, np.int64(ne) if born else np.int64(ZERO_EXP))
-            dd = ne - ei  # 0 or +-64 for a fast neuron that is not zero
+            dd = ne - ei0
             scale = (1.0 if dd == 0 else TWO64) if dd >= 0 else INV64
-            ratio = (nm * scale) / mi  # x_new / x_old: > 0 where the sign is kept
+            ratio = (nm * scale) / mi
             both = differ & pos_new & pos_old & fast
-            rhi[c] = ratio if both else 0.0
-            rlo[c] = ratio if both else math.inf
+            rbits = as_bits(ratio)
+            ihi_max = max(ihi_max, rbits if both else np.int64(0))
+            ilo_min = min(ilo_min, rbits if both else np.int64(0x7FF0000000000000))
             quiet = (skip_tol > 0.0) & (ratio > 0.0) & (lo <= ratio) & (ratio <= hi) & (
                 (dd == 0) | (dd == 64) | (dd == -64))
             hit = differ & (not quiet) & fast
             hit_at[c] = np.uint8(hit)
             seg_moved += np.int64(hit)
-        for c in range(length):
-            ihi_max = max(ihi_max, ihi[c])
-            ilo_min = min(ilo_min, ilo[c])
         if any_slow:  # the general rule, neuron by neuron (it reads only the old state)
             for c in range(length):
                 if slow_at[c] == 0:
@@ -233,12 +269,9 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
                         break
                 my0, my1 = min(my0, r), max(my1, r + 1)
                 mx0, mx1 = min(mx0, x0 + first), max(mx1, x0 + last + 1)
-    if size > 0:
-        ihi[0] = ihi_max
-        ilo[0] = ilo_min
-        if ihi_max > 0:
-            rmax = max(rmax, rhi[0])
-        rmin = min(rmin, rlo[0])
+    if ihi_max > 0:
+        rmax = max(rmax, as_float(ihi_max))
+    rmin = min(rmin, as_float(ilo_min))
     stats[k, 0], stats[k, 1] = rmax, rmin
     stats[k, 2], stats[k, 3] = new_positive, moved
     stats[k, 4], stats[k, 5], stats[k, 6], stats[k, 7] = my0, my1, mx0, mx1
