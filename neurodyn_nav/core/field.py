@@ -554,9 +554,10 @@ class NeuralField:
         if box is None:
             return
         kernel = self.params.kernel
-        self._dirty, self.last_delta, self.last_new_positive = ext_kernel.update(
+        self._dirty, self.last_delta, self.last_new_positive, state = ext_kernel.update(
             self._state, self._exponent, box, self._kernel_spec(),
             use_numba=kernel in ('auto', 'numba'), wait=kernel == 'numba')
+        self._state, self._exponent = state  # a full update swaps buffers (no copy)
 
     def _update_log(self):
         """

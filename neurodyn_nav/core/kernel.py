@@ -77,7 +77,7 @@ def numba_error():
 def _warm_args():
     m = np.zeros((4, 3, 3))
     e = np.full((4, 3, 3), ZERO_EXP, dtype=np.int32)
-    return (m, e) + _dummy_spec() + _workspace(4, 9)
+    return (m, e) + _dummy_spec() + _workspace(4, 9) + (True,)
 
 
 def _compile():
@@ -150,11 +150,12 @@ def _workspace(n_theta, size, spec=None):
     Return the numba kernel's scratch arrays: new planes ``[k, flat padded index]``, statistics.
 
     Sized for the whole padded grid once and kept in ``spec``, so that an update allocates no
-    plane.
+    plane. The planes start as an empty state (the padding stays so): after a full update they
+    become the state and the old state the scratch (:func:`update`).
     """
     work = spec.get('_work') if spec is not None else None
     if work is None or work[0].shape != (n_theta, size):
-        work = (np.empty((n_theta, size)), np.empty((n_theta, size), dtype=np.int32),
+        work = (np.zeros((n_theta, size)), np.full((n_theta, size), ZERO_EXP, dtype=np.int32),
                 np.empty((n_theta, 9)))
         if spec is not None:
             spec['_work'] = work
@@ -265,11 +266,14 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
 
 def update(m, e, box, spec, *, use_numba=True, wait=False):
     """
-    Run one update of the cells in ``box = (y0, y1, x0, x1)``; return ``(moved box, delta, new)``.
+    Run one update of the cells in ``box = (y0, y1, x0, x1)``.
 
-    ``spec`` is a dict of the lattice tables and inputs (see :class:`NeuralField`). The moved box
-    is None when no neuron moved by more than ``skip_tol`` in ln(x); ``delta`` is the largest
-    change of ln(x) over neurons positive before and after; ``new`` the count of new positives.
+    Return ``(moved box, delta, new, (m, e))``. ``spec`` is a dict of the lattice tables and
+    inputs (see :class:`NeuralField`). The moved box is None when no neuron moved by more than
+    ``skip_tol`` in ln(x); ``delta`` is the largest change of ln(x) over neurons positive before
+    and after; ``new`` the count of new positives; ``(m, e)`` the arrays that hold the new state:
+    the ones passed, or after a full update of the numba kernel its scratch planes (the buffers
+    are swapped instead of copied; the old state becomes the scratch).
     """
     y0, y1, x0, x1 = box
     ratios = np.zeros(2)
@@ -288,10 +292,11 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
         work = _workspace(n_theta, m.shape[1] * m.shape[2], spec)
         if 'e_front' not in spec:  # the block of the input E: the first front's
             spec['e_front'] = exponent_block(spec['E'])
+        full = (y0, y1, x0, x1) == (0, m.shape[1] - 2 * pad, 0, m.shape[2] - 2 * pad)
         args = (m, e, pad, y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
                 spec['oi'], spec['nslots'], spec['free_padded'], spec['obstacles_padded'],
                 spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'],
-                spec['E'], skip_tol, lo, hi, spec['e_front'], ratios, counts) + work
+                spec['E'], skip_tol, lo, hi, spec['e_front'], ratios, counts) + work + (not full,)
         if (spec.get('threads', 1) != 1 and n_theta * (y1 - y0) * (x1 - x0) >= PARALLEL_NEURONS
                 and parallel_ready(wait=wait) and _parallel_lock.acquire(blocking=False)):
             # numba's workqueue layer takes one launch at a time: a second thread runs serially
@@ -303,6 +308,9 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
             kernel.update_serial(*args)
         if counts[0] > 0:  # the front's block, a hint for the next update (its neurons at zero)
             spec['e_front'] = int(counts[6])
+        if full:  # the new planes are the state; the old state the scratch (no copy)
+            spec['_work'] = (m.reshape(work[0].shape), e.reshape(work[1].shape), work[2])
+            m, e = work[0].reshape(m.shape), work[1].reshape(e.shape)
     rmax, rmin = float(ratios[0]), float(ratios[1])
     delta = 0.0
     if rmax > 0.0:
@@ -311,4 +319,4 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
     moved_box = None
     if counts[1] > 0:
         moved_box = [int(counts[2]), int(counts[3]), int(counts[4]), int(counts[5])]
-    return moved_box, delta, int(counts[0])
+    return moved_box, delta, int(counts[0]), (m, e)

@@ -279,12 +279,12 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
 
 
 @numba.njit(**J)
-def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats):
-    """Write the planes' results into the state and reduce their statistics."""
+def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy):
+    """Write the planes' results into the state (unless ``copy`` is False); reduce the stats."""
     n_theta, hp, wp = m.shape
     mf = m.reshape((n_theta, hp * wp))
     ef = e.reshape((n_theta, hp * wp))
-    for k in range(n_theta):
+    for k in range(n_theta if copy else 0):
         for iy in range(y0, y1):
             i0 = (iy + pad) * wp + x0 + pad
             for i in range(i0, i0 + x1 - x0):
@@ -311,23 +311,28 @@ def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats):
 @numba.njit(**J)
 def update_serial(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
                   target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, ratios, counts,
-                  out_m, out_e, stats):
-    """One update, the heading planes in turn (see the module's docstring)."""
+                  out_m, out_e, stats, copy):
+    """
+    One update, the heading planes in turn (see the module's docstring).
+
+    With ``copy`` False the new planes stay in ``out_m``, ``out_e`` (a full update: the caller
+    swaps the buffers; their padding is the state's, zero).
+    """
     for k in range(m.shape[0]):
         plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
               target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
-    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
+    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
 
 
 @numba.njit(parallel=True, **J)
 def update_parallel(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free,
                     obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front,
-                    ratios, counts, out_m, out_e, stats):
+                    ratios, counts, out_m, out_e, stats, copy):
     """One update, the heading planes on numba's threads; the same results as update_serial."""
     for k in prange(m.shape[0]):
         plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
               target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
-    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats)
+    finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
 
 
 @numba.njit(**J)
