@@ -10,11 +10,11 @@ update of eqn (6) (exponential Euler, docs/planner.md decision 4) is, per neuron
 
 computed exactly as the plain float64 form computes it (the same terms, added in the same order),
 but with every term first scaled by a power of two (relative to the neuron's own block, where
-the neighbours are in the same or the next block, else relative to the largest block among the
+the terms are within 448 binary orders of it, else relative to the largest block among the
 terms). Scaling by a power of two is exact, so the result equals the plain form's bit for bit
 wherever float64 suffices, and it cannot underflow: far from the target only the exponents grow
 negative. No ``exp``/``log`` per term, unlike the log-sum-exp form; the common case is a plain
-stencil with a factor 1 or ``2**+-64`` per term.
+stencil with a factor ``2**d`` per term, built from its bits.
 
 :func:`update` runs the numba kernel (:mod:`neurodyn_nav.core.kernel_numba`) when it is compiled
 and the numpy twin otherwise; both do the same floating-point operations in the same order and
