@@ -33,9 +33,9 @@ ZERO_EXP = -(1 << 30)
 
 _lock = threading.Lock()
 _parallel_lock = threading.Lock()
-#: A box of at least this many neurons runs on numba's threads (``kernel_threads`` 0); a smaller
-#: one costs more in the launch than it gains.
-PARALLEL_NEURONS = 50_000
+#: A box of at least this many neurons runs on numba's threads (``kernel_threads`` 0); on two
+#: cores the threads took 0.65-0.84 x the serial time from 600 neurons up (docs/planner.md, 19).
+PARALLEL_NEURONS = 2_000
 _ready = threading.Event()
 _thread = None
 _parallel_ready = threading.Event()
