@@ -191,15 +191,15 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             total = total + E * fe_in if is_target else total
             total = total - E * fe_in if is_obstacle else total
             value = decay * mi + gain * total
-            size_ = abs(value)
-            up = (INV64 <= size_) & (size_ < 1.0)
-            down = (TWO64 <= size_) & (size_ < TWO64 * TWO64)
-            nm = value * TWO64 if up else (value * INV64 if down else value)
-            ne = ei - 64 if up else (ei + 64 if down else ei)
+            # normalised by its bits: b, the block of value (floor of its binary exponent / 64;
+            # -16 for 0 or a subnormal, 16 for inf); fast within one block of the reference
+            bits = as_bits(value)
+            b = (((bits >> 52) & np.int64(0x7FF)) - BIAS) >> 6
             zero = (value == 0.0) & (mi == 0.0)
-            ne = ZERO_EXP if zero else ne
+            nm = 0.0 if zero else as_float(bits - (b << 58))  # value * 2**(-64 b), exactly
+            ne = np.int64(ZERO_EXP) if zero else ei + (b << 6)
             slow = (bad[c] != 0) | ((is_target | is_obstacle) & (fe_in == 0.0)) | ~(
-                zero | up | down | ((1.0 <= size_) & (size_ < TWO64)))
+                zero | ((b >= -1) & (b <= 1)))
             omk[i0 + c] = nm
             oek[i0 + c] = ne
             slow_at[c] = np.uint8(slow)
