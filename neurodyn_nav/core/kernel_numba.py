@@ -184,7 +184,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         for c in range(length):
             mi, ei = mi_run[c], eref[c]
             d = e_block - ei
-            fe_in = 1.0 if d == 0 else (INV64 if d == -64 else (TWO64 if d == 64 else 0.0))
+            fe_in = as_float((d + BIAS) << 52)  # the input's factor, 2**d (within the window)
             is_target = c == target_c
             is_obstacle = obst[c] != 0
             total = lateral[c]
@@ -198,7 +198,8 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             zero = (value == 0.0) & (mi == 0.0)
             nm = 0.0 if zero else as_float(bits - (b << 58))  # value * 2**(-64 b), exactly
             ne = np.int64(ZERO_EXP) if zero else ei + (b << 6)
-            slow = (bad[c] != 0) | ((is_target | is_obstacle) & (fe_in == 0.0)) | ~(
+            far = (d > WINDOW) | (d < -WINDOW)
+            slow = (bad[c] != 0) | ((is_target | is_obstacle) & far) | ~(
                 zero | ((b >= -1) & (b <= 1)))
             omk[i0 + c] = nm
             oek[i0 + c] = ne
@@ -212,15 +213,14 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             born = differ & pos_new & (not pos_old) & fast
             new_positive += np.int64(born)
             front = max(front, np.int64(ne) if born else np.int64(ZERO_EXP))
-            dd = ne - ei0
-            scale = (1.0 if dd == 0 else TWO64) if dd >= 0 else INV64
-            ratio = (nm * scale) / mi
+            # x_new / x_old = nm 2**ne / (mi 2**ei0) = value / mi exactly (ei0 = ei where mi is
+            # not 0; where it is, inf or nan: never quiet, never both positive)
+            ratio = value / mi
             both = differ & pos_new & pos_old & fast
             rbits = as_bits(ratio)
             ihi_max = max(ihi_max, rbits if both else np.int64(0))
             ilo_min = min(ilo_min, rbits if both else np.int64(0x7FF0000000000000))
-            quiet = (skip_tol > 0.0) & (ratio > 0.0) & (lo <= ratio) & (ratio <= hi) & (
-                (dd == 0) | (dd == 64) | (dd == -64))
+            quiet = (skip_tol > 0.0) & (ratio > 0.0) & (lo <= ratio) & (ratio <= hi)
             hit = differ & (not quiet) & fast
             hit_at[c] = np.uint8(hit)
             seg_moved += np.int64(hit)
