@@ -13,8 +13,9 @@ Every term is scaled relative to the neuron's own exponent block by a power of t
 its bits (:func:`as_float`, branch-free), which gives the general rule's bits wherever every
 term is within :data:`WINDOW` binary orders of that block (no scaled product leaves the normal
 range); a neuron at zero takes the block of the front instead (a hint from the last update).
-The other neurons of the run (a neighbour beyond the window, an input or a result outside the
-next blocks) are recomputed by the general rule of the numpy twin (:func:`general_rule`). The
+The other neurons of the run (a neighbour beyond the window: its factor is NaN, and so the
+new value; an input beyond it, a result outside the next blocks) are recomputed by the general
+rule of the numpy twin (:func:`general_rule`). The
 statistics are reduced per run;
 the ratios, positive, as int64 bit patterns (which order as the floats do, and vectorize), and
 booleans are read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel`
@@ -37,7 +38,16 @@ J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
 #: the general rule (reference = the largest block among the terms, at most twice this above the
 #: smallest) and here every scaled product stays a normal float64, so both give the same bits.
 WINDOW = 448
+#: A term beyond the window gets the factor NaN: its neuron's new value is NaN, which the
+#: normalisation sends to the general rule (as an infinite or subnormal value).
+NAN_BITS = np.int64(0x7FF8000000000000)
 BIAS = np.int64(1023)  # the exponent bias of float64
+
+
+@numba.njit(inline='always', **J)
+def beyond(d):
+    """Return True when the block difference ``d`` is outside the window (one compare)."""
+    return np.uint64(d + WINDOW) > np.uint64(2 * WINDOW)
 
 
 @intrinsic
@@ -120,7 +130,6 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     size = (y1 - y0) * wp if full else x1 - x0
     lateral = np.empty(size)
     eref = np.empty(size, dtype=np.int64)  # the block the neuron's terms are relative to
-    bad = np.empty(size, dtype=np.uint8)
     slow_at = np.empty(size, dtype=np.uint8)
     hit_at = np.empty(size, dtype=np.uint8)
     ihi_max = np.int64(0)  # ratios are > 0: their bit patterns order as they do
@@ -140,7 +149,6 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         length = (ry1 - 1 + pad) * wp + x1 + pad - i0
         for c in range(length):
             lateral[c] = 0.0
-            bad[c] = 0
         ei_run = ek[i0:i0 + length]
         mi_run = mk[i0:i0 + length]
         for c in range(length):  # a neuron at zero: the front's block (its own is ZERO_EXP)
@@ -157,13 +165,13 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
                 mj = ma[c]
                 d = np.int64(ea[c]) - r
                 ok = (mj > 0.0) & (fa[c] != 0)
-                total = lateral[c] + ((wa * mj) * as_float((d + BIAS) << 52) if ok else 0.0)
-                far = ok & ((d > WINDOW) | (d < -WINDOW))
+                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+                total = lateral[c] + ((wa * mj) * as_float(fbits) if ok else 0.0)
                 mj = mb[c]
                 d = np.int64(eb[c]) - r
                 ok = (mj > 0.0) & (fb[c] != 0)
-                lateral[c] = total + ((wb * mj) * as_float((d + BIAS) << 52) if ok else 0.0)
-                bad[c] |= np.uint8(far | (ok & ((d > WINDOW) | (d < -WINDOW))))
+                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+                lateral[c] = total + ((wb * mj) * as_float(fbits) if ok else 0.0)
         if ns % 2:
             s = ns - 1
             k2, oi, weight = k2s[k, s], ois[k, s], ws[k, s]
@@ -175,8 +183,8 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
                 mj = src[c]
                 d = np.int64(srce[c]) - eref[c]
                 ok = (mj > 0.0) & (fr[c] != 0)
-                lateral[c] += (weight * mj) * as_float((d + BIAS) << 52) if ok else 0.0
-                bad[c] |= np.uint8(ok & ((d > WINDOW) | (d < -WINDOW)))
+                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+                lateral[c] += (weight * mj) * as_float(fbits) if ok else 0.0
         obst = of[i0:i0 + length]
         target_c = target_i - i0
         any_slow = False
@@ -199,7 +207,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             nm = 0.0 if zero else as_float(bits - (b << 58))  # value * 2**(-64 b), exactly
             ne = np.int64(ZERO_EXP) if zero else ei + (b << 6)
             far = (d > WINDOW) | (d < -WINDOW)
-            slow = (bad[c] != 0) | ((is_target | is_obstacle) & far) | ~(
+            slow = ((is_target | is_obstacle) & far) | ~(
                 zero | ((b >= -1) & (b <= 1)))
             omk[i0 + c] = nm
             oek[i0 + c] = ne
