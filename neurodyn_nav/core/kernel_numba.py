@@ -66,6 +66,29 @@ def as_float(typingctx, bits):
     return types.float64(types.int64), codegen
 
 
+@numba.njit(inline='always', **J)
+def two_motions(lateral, eref, mi_run, ei_run, e_front, ma, ea, fa, wa, mb, eb, fb, wb, length,
+                first):
+    """Add two motions' terms to ``lateral``; the first pass also sets it and ``eref``."""
+    for c in range(length):
+        if first:  # a neuron at zero: the front's block (its own is ZERO_EXP)
+            r = np.int64(ei_run[c]) if mi_run[c] != 0.0 else np.int64(e_front)
+            eref[c] = r
+        else:
+            r = eref[c]
+        mj = ma[c]
+        d = np.int64(ea[c]) - r
+        ok = (mj > 0.0) & (fa[c] != 0)
+        fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+        term = (wa * mj) * as_float(fbits) if ok else 0.0
+        total = term if first else lateral[c] + term  # 0.0 + term is term: terms are >= +0
+        mj = mb[c]
+        d = np.int64(eb[c]) - r
+        ok = (mj > 0.0) & (fb[c] != 0)
+        fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+        lateral[c] = total + ((wb * mj) * as_float(fbits) if ok else 0.0)
+
+
 @numba.njit(inline='always', **J)  # a call per neuron cost about as much as the rule
 def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_target,
                  is_obstacle, decay, gain, E, e_block):
@@ -147,12 +170,12 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         ry1 = y1 if full else ry0 + 1
         i0 = (ry0 + pad) * wp + x0 + pad
         length = (ry1 - 1 + pad) * wp + x1 + pad - i0
-        for c in range(length):
-            lateral[c] = 0.0
         ei_run = ek[i0:i0 + length]
         mi_run = mk[i0:i0 + length]
-        for c in range(length):  # a neuron at zero: the front's block (its own is ZERO_EXP)
-            eref[c] = ei_run[c] if mi_run[c] != 0.0 else e_front
+        if ns < 2:
+            for c in range(length):
+                lateral[c] = 0.0
+                eref[c] = ei_run[c] if mi_run[c] != 0.0 else e_front
         for s in range(0, ns - 1, 2):  # two motions per pass: fewer passes over lateral
             ka, oa, wa = k2s[k, s], ois[k, s], ws[k, s]
             kb, ob, wb = k2s[k, s + 1], ois[k, s + 1], ws[k, s + 1]
@@ -160,18 +183,12 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             jb = i0 + dys[k, s + 1] * wp + dxs[k, s + 1]
             ma, ea, fa = mf[ka, ja:ja + length], ef[ka, ja:ja + length], ff[oa, i0:i0 + length]
             mb, eb, fb = mf[kb, jb:jb + length], ef[kb, jb:jb + length], ff[ob, i0:i0 + length]
-            for c in range(length):
-                r = eref[c]
-                mj = ma[c]
-                d = np.int64(ea[c]) - r
-                ok = (mj > 0.0) & (fa[c] != 0)
-                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
-                total = lateral[c] + ((wa * mj) * as_float(fbits) if ok else 0.0)
-                mj = mb[c]
-                d = np.int64(eb[c]) - r
-                ok = (mj > 0.0) & (fb[c] != 0)
-                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
-                lateral[c] = total + ((wb * mj) * as_float(fbits) if ok else 0.0)
+            if s == 0:
+                two_motions(lateral, eref, mi_run, ei_run, e_front, ma, ea, fa, wa, mb, eb, fb,
+                            wb, length, True)
+            else:
+                two_motions(lateral, eref, mi_run, ei_run, e_front, ma, ea, fa, wa, mb, eb, fb,
+                            wb, length, False)
         if ns % 2:
             s = ns - 1
             k2, oi, weight = k2s[k, s], ois[k, s], ws[k, s]
