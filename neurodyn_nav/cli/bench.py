@@ -111,13 +111,23 @@ def csr_weights(field):
         (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
 
-def _best_ms(function, repeats):
+def _best_ms(function, repeats, *, min_seconds=0.25, max_repeats=500):
+    """
+    Return the best wall time of ``function`` [ms] over at least ``repeats`` calls.
+
+    Calls go on until ``min_seconds`` have passed (at most ``max_repeats``), so that a form that
+    takes 0.2 ms is timed over as many calls as the shared machine's noise needs, as one that
+    takes 50 ms is; every form and the CSR reference get the same rule.
+    """
     times = []
-    for _ in range(repeats):
+    began = time.perf_counter()
+    while True:
         start = time.perf_counter()
         function()
         times.append(1000.0 * (time.perf_counter() - start))
-    return float(min(times))
+        enough = time.perf_counter() - began >= min_seconds or len(times) >= max_repeats
+        if len(times) >= repeats and enough:
+            return float(min(times))
 
 
 def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
@@ -125,8 +135,9 @@ def bench_kernels(*, grids=KERNEL_GRIDS, repeats=5):
     Time one full update of every update form and the CSR reference per grid [ms].
 
     Every form starts from the same settled landscape (:func:`_settled_log_activity`: every free
-    neuron positive), is given ``touch()`` (every neuron recomputed) and timed over ``repeats``
-    updates; the best time counts (the machine is shared). The CSR reference is
+    neuron positive), is given ``touch()`` (every neuron recomputed) and timed over at least
+    ``repeats`` updates and 0.25 s (:func:`_best_ms`); the best time counts (the machine is
+    shared). The CSR reference is
     ``a x + g (W max(x, 0) + I)`` with ``W`` the same weights (corner masks, reverse penalty) in
     CSR form.
     """
@@ -195,7 +206,7 @@ def kernel_plot(results, path):
             ax.loglog(*zip(*points), style, label=name)
     ax.set_xlabel('neurons (cells x 24 headings)')
     ax.set_ylabel('one full update [ms]')
-    ax.set_title('Cost of one full update against neurons (best of 5, this machine)')
+    ax.set_title('Cost of one full update against neurons (best time, this machine)')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -208,7 +219,8 @@ def kernel_section(results):
     """Return the markdown of the kernel table."""
     labels = results['labels']
     lines = ['## Kernel: one full update', '',
-             'Every neuron recomputed (`touch()` then `update()`), best of 5, from the same '
+             'Every neuron recomputed (`touch()` then `update()`), the best time of at least 5 '
+             'calls and 0.25 s of calls (at most 500), from the same '
              'settled landscape (every free neuron positive, the fixed point of the field: the '
              'steady cost, not the transient after an artificial start), on an obstacle-free '
              'grid with the default '
