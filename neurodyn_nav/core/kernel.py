@@ -54,6 +54,8 @@ def numba_available():
 def start_compile():
     """Start compiling the numba kernel in a background thread (idempotent)."""
     global _thread
+    if _thread is not None:  # every update asks: no lock once started
+        return
     with _lock:
         if _thread is None:
             _thread = threading.Thread(target=_compile, name='neurodyn-kernel-compile',
@@ -279,14 +281,15 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
     ratios = np.zeros(2)
     counts = np.zeros(7, dtype=np.int64)
     skip_tol = spec['skip_tol']
-    lo, hi = math.exp(-skip_tol), math.exp(skip_tol)
-    args = (m, e, spec['pad'], y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'], spec['w'],
-            spec['oi'], spec['nslots'], spec['free'], spec['use_free'], spec['obstacles'],
-            spec['target_k'], spec['tx'], spec['ty'], spec['decay'], spec['gain'], spec['E'],
-            skip_tol, lo, hi, ratios, counts)
+    if spec.get('_quiet', (None,))[0] != skip_tol:  # the ratios within skip_tol, once
+        spec['_quiet'] = (skip_tol, math.exp(-skip_tol), math.exp(skip_tol))
+    _, lo, hi = spec['_quiet']
     kernel = numba_kernel(wait=wait) if use_numba else None
     if kernel is None:
-        _numpy_update(*args)
+        _numpy_update(m, e, spec['pad'], y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'],
+                      spec['w'], spec['oi'], spec['nslots'], spec['free'], spec['use_free'],
+                      spec['obstacles'], spec['target_k'], spec['tx'], spec['ty'],
+                      spec['decay'], spec['gain'], spec['E'], skip_tol, lo, hi, ratios, counts)
     else:
         n_theta, pad = m.shape[0], spec['pad']
         work = _workspace(n_theta, m.shape[1] * m.shape[2], spec)
