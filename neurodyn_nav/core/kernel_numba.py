@@ -67,6 +67,14 @@ def as_float(typingctx, bits):
 
 
 @numba.njit(inline='always', **J)
+def term(weight, mj, ej, free, r):
+    """Return ``w_ij [x_j]^+`` relative to block ``r`` (0 if masked, NaN beyond the window)."""
+    d = np.int64(ej) - r
+    fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
+    return (weight * mj) * as_float(fbits) if (mj > 0.0) & (free != 0) else 0.0
+
+
+@numba.njit(inline='always', **J)
 def two_motions(lateral, eref, mi_run, ei_run, e_front, ma, ea, fa, wa, mb, eb, fb, wb, length,
                 first):
     """Add two motions' terms to ``lateral``; the first pass also sets it and ``eref``."""
@@ -76,17 +84,9 @@ def two_motions(lateral, eref, mi_run, ei_run, e_front, ma, ea, fa, wa, mb, eb, 
             eref[c] = r
         else:
             r = eref[c]
-        mj = ma[c]
-        d = np.int64(ea[c]) - r
-        ok = (mj > 0.0) & (fa[c] != 0)
-        fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
-        term = (wa * mj) * as_float(fbits) if ok else 0.0
-        total = term if first else lateral[c] + term  # 0.0 + term is term: terms are >= +0
-        mj = mb[c]
-        d = np.int64(eb[c]) - r
-        ok = (mj > 0.0) & (fb[c] != 0)
-        fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
-        lateral[c] = total + ((wb * mj) * as_float(fbits) if ok else 0.0)
+        t = term(wa, ma[c], ea[c], fa[c], r)
+        total = t if first else lateral[c] + t  # 0.0 + t is t: the terms are >= +0 (or NaN)
+        lateral[c] = total + term(wb, mb[c], eb[c], fb[c], r)
 
 
 @numba.njit(inline='always', **J)  # a call per neuron cost about as much as the rule
@@ -197,11 +197,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             srce = ef[k2, j0:j0 + length]
             fr = ff[oi, i0:i0 + length]
             for c in range(length):
-                mj = src[c]
-                d = np.int64(srce[c]) - eref[c]
-                ok = (mj > 0.0) & (fr[c] != 0)
-                fbits = NAN_BITS if beyond(d) else (d + BIAS) << 52
-                lateral[c] += (weight * mj) * as_float(fbits) if ok else 0.0
+                lateral[c] += term(weight, src[c], srce[c], fr[c], eref[c])
         obst = of[i0:i0 + length]
         target_c = target_i - i0
         any_slow = False
