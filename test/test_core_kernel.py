@@ -52,14 +52,20 @@ def _fields(geometry, walls, kernels, **kwargs):
     return fields
 
 
-@pytest.mark.parametrize('dt', [0.05, 1.0])
-def test_kernels_agree_while_the_world_changes(dt):
+@pytest.mark.parametrize('dt, E', [(0.05, 100.0), (1.0, 100.0), (1.0, 0.5)])
+def test_kernels_agree_while_the_world_changes(dt, E):
+    """
+    All the forms of the update agree while the target moves and a wall goes (E below 1 too).
+
+    An input below 1 has its own exponent block (-64): it enters with its value, not scaled by
+    its block twice (found in review: E = 0.5 had given the plain landscape times 2**-64).
+    """
     kernels = ['numpy', 'logsumexp'] + (['numba'] if kernel.numba_available() else [])
     geometry = GridGeometry(30, 20, 1.0, 0.0, 0.0)
     walls = np.zeros((20, 30), dtype=bool)
     walls[5:15, 12] = True
     walls[3, 3] = walls[4, 4] = True  # two cells touching at a corner
-    fields = _fields(geometry, walls, kernels, dt=dt, skip_tol=0.0)  # no skipping: bitwise
+    fields = _fields(geometry, walls, kernels, dt=dt, E=E, skip_tol=0.0)  # no skipping: bitwise
     for field in fields.values():
         field.set_target(25.0, 10.0, 0.0)
     for step in range(80):

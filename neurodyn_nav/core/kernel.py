@@ -34,8 +34,9 @@ ZERO_EXP = -(1 << 30)
 _lock = threading.Lock()
 _parallel_lock = threading.Lock()
 #: A box of at least this many neurons runs on numba's threads (``kernel_threads`` 0); on two
-#: cores the threads took 0.65-0.84 x the serial time from 600 neurons up (docs/planner.md, 19).
-PARALLEL_NEURONS = 2_000
+#: cores the threads took 0.65-0.72 x the serial time from 11 000 neurons up, 0.77-0.84 x below
+#: (docs/planner.md, 19), and a launch costs more on a machine with many cores.
+PARALLEL_NEURONS = 20_000
 _ready = threading.Event()
 _thread = None
 _parallel_ready = threading.Event()
@@ -224,9 +225,9 @@ def _numpy_update(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, fre
         for weight, mj, ej in terms:
             total += np.ldexp(weight * mj, ej - ref)
         if target.any():
-            total[target] += np.ldexp(E, e_block - ref[target])
+            total[target] += np.ldexp(E, -ref[target])  # ref >= e_block: below 2**64
         if any_obstacle:
-            total[obst] -= np.ldexp(E, e_block - ref[obst])
+            total[obst] -= np.ldexp(E, -ref[obst])
         if decay > 0.0:
             value = decay * np.ldexp(mi, ei - ref) + gain * total
         else:

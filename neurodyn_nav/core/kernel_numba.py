@@ -116,9 +116,9 @@ def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_targ
             if m[jk, jy, jx] > 0.0:
                 total += math.ldexp(ws[k, s] * m[jk, jy, jx], e[jk, jy, jx] - ref)
         if is_target:
-            total += math.ldexp(E, e_block - ref)
+            total += math.ldexp(E, -ref)  # ref >= e_block: E 2**-ref < 2**64
         if is_obstacle:
-            total -= math.ldexp(E, e_block - ref)
+            total -= math.ldexp(E, -ref)
         if decay > 0.0:
             value = decay * math.ldexp(mi, ei - ref) + gain * total
         else:
@@ -157,7 +157,8 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     hit_at = np.empty(size, dtype=np.uint8)
     ihi_max = np.int64(0)  # ratios are > 0: their bit patterns order as they do
     ilo_min = np.int64(0x7FF0000000000000)  # inf
-    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)
+    e_block = 64 * ((math.frexp(E)[1] - 1) // 64)  # the input E = E_m 2**e_block
+    E_m = math.ldexp(E, -e_block)
     rmax, rmin = -1.0, math.inf
     new_positive, moved = 0, 0
     front = np.int64(ZERO_EXP)
@@ -205,12 +206,12 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
         for c in range(length):
             mi, ei = mi_run[c], eref[c]
             d = e_block - ei
-            fe_in = as_float((d + BIAS) << 52)  # the input's factor, 2**d (within the window)
+            fe_in = as_float((d + BIAS) << 52)  # 2**d, the input's factor where d is not far
             is_target = c == target_c
             is_obstacle = obst[c] != 0
             total = lateral[c]
-            total = total + E * fe_in if is_target else total
-            total = total - E * fe_in if is_obstacle else total
+            total = total + E_m * fe_in if is_target else total
+            total = total - E_m * fe_in if is_obstacle else total
             value = decay * mi + gain * total
             # normalised by its bits: b, the block of value (floor of its binary exponent / 64;
             # -16 for 0 or a subnormal, 16 for inf); fast within one block of the reference
@@ -219,8 +220,7 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
             zero = (value == 0.0) & (mi == 0.0)
             nm = 0.0 if zero else as_float(bits - (b << 58))  # value * 2**(-64 b), exactly
             ne = np.int64(ZERO_EXP) if zero else ei + (b << 6)
-            far = (d > WINDOW) | (d < -WINDOW)
-            slow = ((is_target | is_obstacle) & far) | ~(
+            slow = ((is_target | is_obstacle) & beyond(d)) | ~(
                 zero | ((b >= -1) & (b <= 1)))
             omk[i0 + c] = nm
             oek[i0 + c] = ne
