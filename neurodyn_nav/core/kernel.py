@@ -282,9 +282,7 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
     ratios = np.zeros(2)
     counts = np.zeros(7, dtype=np.int64)
     skip_tol = spec['skip_tol']
-    if spec.get('_quiet', (None,))[0] != skip_tol:  # the ratios within skip_tol, once
-        spec['_quiet'] = (skip_tol, math.exp(-skip_tol), math.exp(skip_tol))
-    _, lo, hi = spec['_quiet']
+    lo, hi = math.exp(-skip_tol), math.exp(skip_tol)
     kernel = numba_kernel(wait=wait) if use_numba else None
     if kernel is None:
         _numpy_update(m, e, spec['pad'], y0, y1, x0, x1, spec['dx'], spec['dy'], spec['k2'],
