@@ -148,18 +148,28 @@ def warm():
     return time.perf_counter() - began
 
 
+def _aligned(size, dtype):
+    """Return an uninitialised array of ``size`` items whose data starts on 64 bytes."""
+    itemsize = np.dtype(dtype).itemsize
+    raw = np.empty(size * itemsize + 64, dtype=np.uint8)
+    start = -raw.ctypes.data % 64
+    return raw[start:start + size * itemsize].view(dtype)
+
+
 def _workspace(n_theta, size, spec=None):
     """
     Return the numba kernel's scratch arrays: new planes ``[k, flat padded index]``, statistics.
 
-    Sized for the whole padded grid once and kept in ``spec``, so that an update allocates no
-    plane. The planes start as an empty state (the padding stays so): after a full update they
-    become the state and the old state the scratch (:func:`update`).
+    Then a plane's scratch (``lateral``, ``eref``, ``slow_at``, ``hit_at``: one padded plane
+    each). Sized for the whole padded grid once and kept in ``spec``, so that an update allocates
+    nothing. The new planes start as an empty state (the padding stays so): after a full update
+    they become the state and the old state the scratch (:func:`update`).
     """
     work = spec.get('_work') if spec is not None else None
     if work is None or work[0].shape != (n_theta, size):
         work = (np.zeros((n_theta, size)), np.full((n_theta, size), ZERO_EXP, dtype=np.int32),
-                np.empty((n_theta, 9)))
+                np.empty((n_theta, 9)), _aligned(size, np.float64), _aligned(size, np.int64),
+                _aligned(size, np.uint8), _aligned(size, np.uint8))
         if spec is not None:
             spec['_work'] = work
     return work
@@ -311,7 +321,7 @@ def update(m, e, box, spec, *, use_numba=True, wait=False):
         if counts[0] > 0:  # the front's block, a hint for the next update (its neurons at zero)
             spec['e_front'] = int(counts[6])
         if full:  # the new planes are the state; the old state the scratch (no copy)
-            spec['_work'] = (m.reshape(work[0].shape), e.reshape(work[1].shape), work[2])
+            spec['_work'] = (m.reshape(work[0].shape), e.reshape(work[1].shape)) + work[2:]
             m, e = work[0].reshape(m.shape), work[1].reshape(e.shape)
     rmax, rmin = float(ratios[0]), float(ratios[1])
     delta = 0.0

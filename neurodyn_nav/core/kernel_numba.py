@@ -15,12 +15,13 @@ term is within :data:`WINDOW` binary orders of that block (no scaled product lea
 range); a neuron at zero takes the block of the front instead (a hint from the last update).
 The other neurons of the run (a neighbour beyond the window: its factor is NaN, and so the
 new value; an input beyond it, a result outside the next blocks) are recomputed by the general
-rule of the numpy twin (:func:`general_rule`). The
-statistics are reduced per run;
-the ratios, positive, as int64 bit patterns (which order as the floats do, and vectorize), and
-booleans are read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel`
-on numba's threads (``prange``); both write the planes' results only after every plane has read
-the old state (a Jacobi update). :func:`grow_reach` is the field's reach rule (decision 7).
+rule of the numpy twin (:func:`general_rule`). The statistics are reduced per run; the ratios,
+positive, as int64 bit patterns (which order as the floats do, and vectorize), and booleans are
+read as bytes. :func:`update_serial` runs the planes in turn, :func:`update_parallel` on numba's
+threads (``prange``); both write the planes' results only after every plane has read the old
+state (a Jacobi update). The serial kernel allocates nothing (its caller passes the scratch) and
+runs without numba's reference counting (:data:`LEAN`). :func:`grow_reach` is the field's reach
+rule (decision 7).
 """
 
 import math
@@ -30,10 +31,16 @@ from neurodyn_nav.core.kernel import INV64, TWO64, ZERO_EXP
 import numba
 from numba import prange
 from numba.core import types
+from numba.core.options import DefaultOptions
 from numba.extending import intrinsic
 import numpy as np
 
 J = {'nogil': True, 'error_model': 'numpy', 'cache': True}
+#: The serial kernel allocates nothing (the caller passes every scratch array), so it runs
+#: without numba's reference counting: with it, each slice of a run took two atomic operations on
+#: its array's count, 64 % of an update's fixed cost (perf; docs/planner.md, 19). ``_nrt`` is
+#: numba's own option (in numba since 0.4x); a numba without it keeps the counting.
+LEAN = dict(J, _nrt=False) if hasattr(DefaultOptions, '_nrt') else J
 #: A term within this many binary orders of its neuron's reference block takes the fast path: in
 #: the general rule (reference = the largest block among the terms, at most twice this above the
 #: smallest) and here every scaled product stays a normal float64, so both give the same bits.
@@ -130,31 +137,26 @@ def general_rule(m, e, pad, k, iy, ix, dxs, dys, k2s, ws, ois, ns, free, is_targ
     return nm, ne
 
 
-@numba.njit(**J)
-def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-          target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats):
+@numba.njit(**LEAN)
+def plane(m, e, mf, ef, ff, of, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free,
+          target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats,
+          lateral, eref, slow_at, hit_at):
     """
     Compute the new values of plane ``k`` over the box into ``out_m[k]``, ``out_e[k]``.
 
-    ``m``, ``e``, ``free`` (per offset) and ``obstacles`` are padded; ``out_*[k]`` is indexed as
-    the flattened padded plane. ``stats[k]`` gets (largest and smallest ratio, new positives,
-    moved, moved box y0, y1, x0, x1, largest exponent of a new positive). A neuron at zero
-    takes its terms relative to block ``e_front`` (the front's block, a hint: a neighbour
-    outside the window sends it to the general rule, which gives the same bits).
+    ``m``, ``e`` and ``free`` (per offset) are padded, ``mf``, ``ef``, ``ff`` and ``of`` (the
+    obstacles) the same flattened (:func:`flat`); ``out_*[k]`` is indexed as the flattened padded
+    plane. ``lateral``, ``eref``, ``slow_at`` and ``hit_at`` are scratch of at least
+    :func:`scratch_size` (``eref``: the block each neuron's terms are relative to).
+    ``stats[k]`` gets (largest and smallest ratio, new positives, moved, moved box y0, y1, x0,
+    x1, largest exponent of a new positive). A neuron at zero takes its terms relative to block
+    ``e_front`` (the front's block, a hint: a neighbour outside the window sends it to the
+    general rule, which gives the same bits).
     """
     n_theta, hp, wp = m.shape
     nx = wp - 2 * pad
-    mf = m.reshape((n_theta, hp * wp))
-    ef = e.reshape((n_theta, hp * wp))
-    ff = free.reshape((free.shape[0], hp * wp)).view(np.uint8)  # booleans as bytes: vectorized
-    of = obstacles.reshape(hp * wp).view(np.uint8)
     full = x0 == 0 and x1 == nx
     n_seg = 1 if full else y1 - y0
-    size = (y1 - y0) * wp if full else x1 - x0
-    lateral = np.empty(size)
-    eref = np.empty(size, dtype=np.int64)  # the block the neuron's terms are relative to
-    slow_at = np.empty(size, dtype=np.uint8)
-    hit_at = np.empty(size, dtype=np.uint8)
     ihi_max = np.int64(0)  # ratios are > 0: their bit patterns order as they do
     ilo_min = np.int64(0x7FF0000000000000)  # inf
     e_block = 64 * ((math.frexp(E)[1] - 1) // 64)  # the input E = E_m 2**e_block
@@ -299,7 +301,23 @@ def plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, ob
     stats[k, 8] = front
 
 
-@numba.njit(**J)
+@numba.njit(inline='always', **J)
+def flat(m, e, free, obstacles):
+    """Return the padded planes flattened, the booleans as bytes (bitwise, vectorized)."""
+    n_theta, hp, wp = m.shape
+    return (m.reshape((n_theta, hp * wp)), e.reshape((n_theta, hp * wp)),
+            free.reshape((free.shape[0], hp * wp)).view(np.uint8),
+            obstacles.reshape(hp * wp).view(np.uint8))
+
+
+@numba.njit(inline='always', **J)
+def scratch_size(y0, y1, x0, x1, pad, wp):
+    """Return the length of a plane's scratch: the box's one run, or one row of it."""
+    full = x0 == 0 and x1 == wp - 2 * pad
+    return max((y1 - y0) * wp if full else x1 - x0, 0)
+
+
+@numba.njit(**LEAN)
 def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy):
     """Write the planes' results into the state (unless ``copy`` is False); reduce the stats."""
     n_theta, hp, wp = m.shape
@@ -329,30 +347,42 @@ def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
     counts[6] = front
 
 
-@numba.njit(**J)
+@numba.njit(**LEAN)
 def update_serial(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
                   target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, ratios, counts,
-                  out_m, out_e, stats, copy):
+                  out_m, out_e, stats, lateral, eref, slow_at, hit_at, copy):
     """
     One update, the heading planes in turn (see the module's docstring).
 
-    With ``copy`` False the new planes stay in ``out_m``, ``out_e`` (a full update: the caller
-    swaps the buffers; their padding is the state's, zero).
+    ``lateral``, ``eref``, ``slow_at`` and ``hit_at`` are the planes' scratch, of at least
+    :func:`scratch_size` (a padded plane's size always is). With ``copy`` False the new planes
+    stay in ``out_m``, ``out_e`` (a full update: the caller swaps the buffers; their padding is
+    the state's, zero).
     """
+    mf, ef, ff, of = flat(m, e, free, obstacles)
     for k in range(m.shape[0]):
-        plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
+        plane(m, e, mf, ef, ff, of, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots,
+              free, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e,
+              stats, lateral, eref, slow_at, hit_at)
     finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
 
 
 @numba.njit(parallel=True, **J)
 def update_parallel(m, e, pad, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free,
                     obstacles, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front,
-                    ratios, counts, out_m, out_e, stats, copy):
-    """One update, the heading planes on numba's threads; the same results as update_serial."""
+                    ratios, counts, out_m, out_e, stats, lateral, eref, slow_at, hit_at, copy):
+    """
+    One update, the heading planes on numba's threads; the same results as update_serial.
+
+    Each plane takes scratch of its own (the arguments' scratch is the serial kernel's).
+    """
+    mf, ef, ff, of = flat(m, e, free, obstacles)
+    size = scratch_size(y0, y1, x0, x1, pad, m.shape[2])
     for k in prange(m.shape[0]):
-        plane(m, e, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots, free, obstacles,
-              target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e, stats)
+        plane(m, e, mf, ef, ff, of, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, nslots,
+              free, target_k, tx, ty, decay, gain, E, skip_tol, lo, hi, e_front, out_m, out_e,
+              stats, np.empty(size), np.empty(size, dtype=np.int64),
+              np.empty(size, dtype=np.uint8), np.empty(size, dtype=np.uint8))
     finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
 
 
