@@ -202,6 +202,7 @@ def plane(m, e, mf, ef, ff, of, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, 
             for c in range(length):
                 lateral[c] += term(weight, src[c], srce[c], fr[c], eref[c])
         obst = of[i0:i0 + length]
+        om_run, oe_run = omk[i0:i0 + length], oek[i0:i0 + length]  # not omk[i0 + c]: scatters
         target_c = target_i - i0
         any_slow = False
         seg_moved = 0
@@ -224,8 +225,8 @@ def plane(m, e, mf, ef, ff, of, pad, k, y0, y1, x0, x1, dxs, dys, k2s, ws, ois, 
             ne = np.int64(ZERO_EXP) if zero else ei + (b << 6)
             slow = ((is_target | is_obstacle) & beyond(d)) | ~(
                 zero | ((b >= -1) & (b <= 1)))
-            omk[i0 + c] = nm
-            oek[i0 + c] = ne
+            om_run[c] = nm
+            oe_run[c] = ne
             slow_at[c] = np.uint8(slow)
             any_slow = any_slow | slow
             ei0 = ei_run[c]  # the statistics of a fast neuron (a slow one's come below)
