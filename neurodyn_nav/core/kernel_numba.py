@@ -327,9 +327,12 @@ def finish(m, e, pad, y0, y1, x0, x1, ratios, counts, out_m, out_e, stats, copy)
     for k in range(n_theta if copy else 0):
         for iy in range(y0, y1):
             i0 = (iy + pad) * wp + x0 + pad
-            for i in range(i0, i0 + x1 - x0):
-                mf[k, i] = out_m[k, i]
-                ef[k, i] = out_e[k, i]
+            # through slices: mf[k, i] had been a gather and a scatter (negative indices)
+            m_row, e_row = mf[k, i0:i0 + x1 - x0], ef[k, i0:i0 + x1 - x0]
+            om_row, oe_row = out_m[k, i0:i0 + x1 - x0], out_e[k, i0:i0 + x1 - x0]
+            for c in range(x1 - x0):
+                m_row[c] = om_row[c]
+                e_row[c] = oe_row[c]
     rmax, rmin = -1.0, math.inf
     new_positive, moved = 0, 0
     front = ZERO_EXP
@@ -427,21 +430,34 @@ def grow_reach(reach, scratch, pad, y0, y1, x0, x1, dxs, dys, k2s, ois, nslots, 
                 for c in range(length):
                     out[c] |= src[c] & fr[c]
             count = 0
+            obr = ob[i0:i0 + length]  # not ob[i0 + c]: negative indices
             for c in range(length):
-                value = out[c] & (ob[i0 + c] ^ np.uint8(1))
+                value = out[c] & (obr[c] ^ np.uint8(1))
                 out[c] = value
                 count += np.int64(value != own[c])
             if count:
                 joined += count
-                for c in range(length):
-                    if out[c] != own[c]:
-                        iy, ix = (i0 + c) // wp - pad, (i0 + c) % wp - pad
-                        by0, by1 = min(by0, iy), max(by1, iy + 1)
-                        bx0, bx1 = min(bx0, ix), max(bx1, ix + 1)
+                for r in range(ry0, ry1):  # the box of the cells that joined, row by row
+                    c0 = (r + pad) * wp + x0 + pad - i0
+                    first = -1
+                    for c in range(x1 - x0):
+                        if out[c0 + c] != own[c0 + c]:
+                            first = c
+                            break
+                    if first < 0:
+                        continue
+                    last = first
+                    for c in range(x1 - x0 - 1, first, -1):
+                        if out[c0 + c] != own[c0 + c]:
+                            last = c
+                            break
+                    by0, by1 = min(by0, r), max(by1, r + 1)
+                    bx0, bx1 = min(bx0, x0 + first), max(bx1, x0 + last + 1)
     for k in range(n_theta):  # every plane has read the old reach: write the new one
         for iy in range(y0, y1):
             i0 = (iy + pad) * wp + x0 + pad
-            for i in range(i0, i0 + x1 - x0):
-                rf[k, i] = sf[k, i]
+            r_row, s_row = rf[k, i0:i0 + x1 - x0], sf[k, i0:i0 + x1 - x0]
+            for c in range(x1 - x0):
+                r_row[c] = s_row[c]
     box[0], box[1], box[2], box[3] = by0, by1, bx0, bx1
     return joined
