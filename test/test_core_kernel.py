@@ -17,6 +17,10 @@ def test_numba_is_installed():
 def test_numba_kernel_compiles():
     """The compiled kernel is there (a kernel that fails to compile must not go unnoticed)."""
     assert kernel.numba_kernel(wait=True) is not None, kernel.numba_error()
+    from neurodyn_nav.core import kernel_numba
+    # the serial kernel runs without numba's reference counting on this numba (decision 19)
+    assert kernel_numba.LEAN.get('_nrt') is False
+    assert kernel_numba.update_serial.targetoptions.get('_nrt') is False
 
 
 def test_parallel_kernel_gives_the_serial_results_bit_for_bit():
