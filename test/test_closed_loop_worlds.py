@@ -141,3 +141,50 @@ def test_a_k_turn_that_ends_beside_the_goal_is_driven_round(seed, tmp_path):
     assert _entered_obstacle(world, result['trajectory']) is None
     assert result['recoveries'] == 0
     assert ratio <= 1.10
+
+
+def test_hunting_is_the_present_location_back_on_a_neuron_three_times():
+    """Decision 8: the third visit to one neuron is hunting; a new goal, layer or pose resets."""
+    from neurodyn_nav.core.planner import Planner
+    from neurodyn_nav.core.world import GridGeometry, OccupancyMap
+    planner = Planner(robot_radius=0.0)
+    geometry = GridGeometry(30, 12, 1.0, 0.0, 0.0)
+    planner.set_map(OccupancyMap(geometry, np.zeros((12, 30), dtype=np.int8)))
+    planner.set_goal(27.5, 9.5, 0.0)
+    planner.set_pose(3.5, 3.5, 0.0)
+    for _ in range(planner.hunt_visits - 1):  # put back on two neurons by the resync rule
+        for x in (12.5, 3.5):
+            planner.track_pose(x, 3.5, 0.0)
+            assert not planner.hunting
+    planner.track_pose(12.5, 3.5, 0.0)
+    planner.track_pose(3.5, 3.5, 0.0)
+    assert planner.hunting
+    planner.set_obstacles(np.zeros((12, 30), dtype=np.int8), geometry)  # a new landscape
+    assert not planner.hunting
+    planner.track_pose(12.5, 3.5, 0.0)
+    planner.track_pose(3.5, 3.5, 0.0)
+    assert not planner.hunting
+    planner.hunt_visits = None  # the paper: no such rule
+    for _ in range(5):
+        planner.track_pose(12.5, 3.5, 0.0)
+        planner.track_pose(3.5, 3.5, 0.0)
+    assert not planner.hunting
+
+
+def test_a_car_that_hunts_beside_the_goal_backs_up_and_reaches_it(tmp_path):
+    """
+    Suite seed 1016 (clutter, a world beyond the suite's 102): the car hunted round the goal.
+
+    Beside the goal cell, a K-turn of three commands (a cell forward, a cell back) came back
+    round every 3 s: the car reached each command only within the 1-cell reach, 1 m off, and
+    was put back on the neuron it had left. It kept moving, so the progress check never fired:
+    436 m and 440 s without reaching (4.6 x the optimum). Decision 8 sees the present location
+    back on a neuron for the third time and backs the car up; then it reaches the goal.
+    """
+    world, optima = suite.make_world(1016, size=suite.DEFAULT_SIZE,
+                                     field_params=packaged_params().field)
+    result, ratio = _drive(world, optima, world.scenario(tmp_path))
+    assert result['reached'] and not result['collided']
+    assert _entered_obstacle(world, result['trajectory']) is None
+    assert 1 <= result['recoveries'] <= 2
+    assert ratio <= 1.25

@@ -7,6 +7,7 @@ ahead. The ROS planner node and the headless runner both drive this class; neith
 any of it. Bad input raises ValueError (MapError, GoalError) and leaves the planner as it was.
 """
 
+import collections
 from dataclasses import dataclass
 import math
 import time
@@ -134,6 +135,10 @@ class Planner:
         #: behind, or within the goal tolerances (decision 7, docs/closed_loop.md); None: as
         #: soon as it reaches the target's cell (issue 13)
         self.approach_angle = math.pi / 4
+        #: the present location's visit to one neuron that counts as hunting (:attr:`hunting`,
+        #: decision 8, docs/closed_loop.md); None: never (the paper)
+        self.hunt_visits = 3
+        self._visits = collections.Counter()  # present neurons since the last change
         #: (state, reason) that holds the robot until a new goal (docs/ros.md, goals): REACHED
         #: (a reached goal is done), COLLIDED (also released by :meth:`placed`) or CANCELLED
         self.halt = None
@@ -174,6 +179,7 @@ class Planner:
             self.present = None
             self._cold = True
             self.goal_blocked = False
+        self._visits.clear()
         self._apply_obstacles(retarget=not same)
         return dropped
 
@@ -221,6 +227,7 @@ class Planner:
         if self.world is None:
             return False
         self.world.set_layer(data, geometry)
+        self._visits.clear()  # a new landscape: the ascent may come back the way it went
         self._apply_obstacles()
         return self.goal_blocked
 
@@ -233,6 +240,7 @@ class Planner:
         self._cold = True
         self.goal_blocked = False
         self.halt = None
+        self._visits.clear()
 
     def cancel_goal(self):
         """Drop the goal: status CANCELLED, the robot stops, until a new goal comes."""
@@ -254,6 +262,7 @@ class Planner:
     def set_pose(self, x, y, yaw):
         """Set the robot's present location to the neuron nearest to (x, y, yaw) [m, rad]."""
         self.present = self._nearest(x, y, yaw)
+        self._visits.clear()
 
     def _nearest(self, x, y, yaw):
         """Return the neuron nearest to a pose; raise ValueError on a bad or off-map pose."""
@@ -294,8 +303,10 @@ class Planner:
         """
         nearest = self._nearest(x, y, yaw)
         self._pose = (float(x), float(y), float(yaw))
+        before = self.present
         if self.present is None:
             self.present = nearest
+            self._visits[nearest] += 1
             return self.present
         res = self.field.geometry.resolution
         for _ in range(8):
@@ -325,7 +336,24 @@ class Planner:
         heading_off = abs(math.remainder(yaw - pyaw, 2.0 * math.pi))
         if math.hypot(x - px, y - py) > resync * res or heading_off > resync_heading:
             self.present = nearest
+        if self.present != before:
+            self._visits[self.present] += 1
         return self.present
+
+    @property
+    def hunting(self):
+        """
+        Return True when the present location came back to one neuron :attr:`hunt_visits` times.
+
+        Counted since the last goal, obstacle layer, map, recovery or :meth:`set_pose`. In a
+        landscape that does not change, the ascent never comes back to a neuron; a car that
+        does is cycling through re-synchronisations (it reaches each command location only
+        within the reach, a cell off, and is put back on a neuron it held before), and the
+        progress check never sees it: it keeps moving. The runner and the planner node treat
+        it as a failed progress check (docs/closed_loop.md, decision 8).
+        """
+        return self.hunt_visits is not None and bool(self._visits) and \
+            max(self._visits.values()) >= self.hunt_visits
 
     def recover(self, x, y, yaw):
         """

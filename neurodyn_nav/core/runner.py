@@ -267,7 +267,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
     (:func:`neurodyn_nav.core.loop.judge`) rules after every car step. The run ends when the
     planner reports the goal reached, when the target is unreachable, on a collision, or after
     ``max_time`` simulated seconds. While the planner plans, the progress check
-    (:class:`neurodyn_nav.core.loop.ProgressChecker`) watches the car; when it fails, the
+    (:class:`neurodyn_nav.core.loop.ProgressChecker`) watches the car; when it fails (or the
+    planner is :attr:`~neurodyn_nav.core.planner.Planner.hunting`, decision 8), the
     recovery backs the car up by 1 m (:class:`neurodyn_nav.core.loop.BackUp`, a straight plan
     the controller drives) and replans from where it stands (docs/closed_loop.md, decision 4).
     """
@@ -303,7 +304,7 @@ def _run_tracking(sim, options, tracking_params, car_params):
             if backup is not None:
                 pass  # recovering: the controller drives the back-up until it is done
             elif status.state == plan_states.PLANNING:
-                if not progress.check(state.x, state.y, t):
+                if not progress.check(state.x, state.y, t) or planner.hunting:
                     recoveries += 1
                     progress.reset()
                     backup = loop.BackUp(sim.world, (state.x, state.y, state.yaw))

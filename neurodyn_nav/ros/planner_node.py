@@ -335,9 +335,9 @@ class PlannerNode(Node):
         """
         Run the core's progress check; return the back-up plan while recovering, else None.
 
-        The headless runner's rule (core/runner.py, docs/closed_loop.md decision 4): no 0.5 m
-        of progress in 10 s while planning, the robot backs up 1 m (a straight plan), then
-        the present location restarts where it stands.
+        The headless runner's rule (core/runner.py, docs/closed_loop.md decisions 4 and 8): no
+        0.5 m of progress in 10 s while planning, or the planner hunting, the robot backs up
+        1 m (a straight plan), then the present location restarts where it stands.
         """
         if not fresh:
             return None
@@ -349,14 +349,18 @@ class PlannerNode(Node):
             self._planner.recover(x, y, yaw)
             self._progress.reset()
             return None
-        if self._progress.check(x, y, time.monotonic()):
+        hunting = self._planner.hunting
+        if self._progress.check(x, y, time.monotonic()) and not hunting:
             return None
         self._recoveries += 1
         self._progress.reset()
         self._backup = loop.BackUp(self._planner.world, (x, y, yaw))
+        why = (f'hunting (the present location came back to a neuron '
+               f'{self._planner.hunt_visits} times)' if hunting else
+               f'no progress ({self._progress.params.required_movement_radius:g} m in '
+               f'{self._progress.params.movement_time_allowance:g} s)')
         self.get_logger().warning(
-            f'no progress ({self._progress.params.required_movement_radius:g} m in '
-            f'{self._progress.params.movement_time_allowance:g} s): backing up '
+            f'{why}: backing up '
             f'{"backwards" if self._backup.direction < 0 else "forwards"}, then replanning '
             f'from where the robot stands (recovery {self._recoveries})')
         return self._backup.path()
