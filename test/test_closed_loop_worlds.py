@@ -159,7 +159,11 @@ def test_hunting_is_the_present_location_back_on_a_neuron_three_times():
     planner.track_pose(12.5, 3.5, 0.0)
     planner.track_pose(3.5, 3.5, 0.0)
     assert planner.hunting
-    planner.set_obstacles(np.zeros((12, 30), dtype=np.int8), geometry)  # a new landscape
+    planner.set_obstacles(np.zeros((12, 30), dtype=np.int8), geometry)  # the same layer again
+    assert planner.hunting
+    layer = np.zeros((12, 30), dtype=np.int8)
+    layer[10, 5] = 100
+    planner.set_obstacles(layer, geometry)  # a new landscape
     assert not planner.hunting
     planner.track_pose(12.5, 3.5, 0.0)
     planner.track_pose(3.5, 3.5, 0.0)
