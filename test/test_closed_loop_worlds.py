@@ -175,16 +175,25 @@ def test_hunting_is_the_present_location_back_on_a_neuron_three_times():
     assert not planner.hunting
 
 
-def test_a_car_that_hunts_beside_the_goal_backs_up_and_reaches_it(tmp_path):
+def test_a_car_that_hunts_beside_the_goal_backs_up_and_reaches_it(monkeypatch, tmp_path):
     """
     Suite seed 1016 (clutter, a world beyond the suite's 102): the car hunted round the goal.
 
-    Beside the goal cell, a K-turn of three commands (a cell forward, a cell back) came back
-    round every 3 s: the car reached each command only within the 1-cell reach, 1 m off, and
-    was put back on the neuron it had left. It kept moving, so the progress check never fired:
-    436 m and 440 s without reaching (4.6 x the optimum). Decision 8 sees the present location
-    back on a neuron for the third time and backs the car up; then it reaches the goal.
+    With the cusp reach of 0.25 cell (decision 5 before decision 9), a K-turn of three commands
+    beside the goal cell (a cell forward, a cell back) came back round every 3 s: the car
+    reached each command only within the 1-cell reach, 1 m off, and was put back on the neuron
+    it had left. It kept moving, so the progress check never fired: 436 m and 440 s without
+    reaching (4.6 x the optimum). Decision 8 sees the present location back on a neuron for the
+    third time and backs the car up; then it reaches the goal.
     """
+    from neurodyn_nav.core import planner as core_planner
+    original = core_planner.Planner.__init__
+
+    def wider_cusp_reach(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        self.cusp_reach = 0.25  # [cells] decision 5 before decision 9: this world hunts
+
+    monkeypatch.setattr(core_planner.Planner, '__init__', wider_cusp_reach)
     world, optima = suite.make_world(1016, size=suite.DEFAULT_SIZE,
                                      field_params=packaged_params().field)
     result, ratio = _drive(world, optima, world.scenario(tmp_path))
@@ -192,3 +201,22 @@ def test_a_car_that_hunts_beside_the_goal_backs_up_and_reaches_it(tmp_path):
     assert _entered_obstacle(world, result['trajectory']) is None
     assert 1 <= result['recoveries'] <= 2
     assert ratio <= 1.25
+
+
+@pytest.mark.parametrize('seed', (1005, 1016, 1020))
+def test_k_turns_beside_the_goal_are_driven_to_each_cusp(seed, tmp_path):
+    """
+    Decision 9: the goal 2-3 m beside the car's line and 90 degrees off its heading.
+
+    The lattice turns the car with a K-turn of 1 m legs at the goal. With the cusp reach of
+    0.25 cell the present location advanced once the car was within 0.25 m of a cusp, so each
+    leg could begin up to 0.25 m short of it; the car fell behind the lattice heading (30
+    degrees in the trace of 1005) and hunted: 1.32, 1.18 and 1.24 x the optimum, with decision
+    8's recoveries. With 0.1 cell: 1.15, 1.08 and 1.03 x.
+    """
+    world, optima = suite.make_world(seed, size=suite.DEFAULT_SIZE,
+                                     field_params=packaged_params().field)
+    result, ratio = _drive(world, optima, world.scenario(tmp_path))
+    assert result['reached'] and not result['collided']
+    assert _entered_obstacle(world, result['trajectory']) is None
+    assert ratio <= 1.20

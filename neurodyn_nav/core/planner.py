@@ -129,7 +129,7 @@ class Planner:
         self._cold = False  # a new goal or field whose activity has not reached the robot yet
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
-        self.cusp_reach = 0.25
+        self.cusp_reach = 0.1
         #: [rad] the car takes the target as its present location (and drives the last metres
         #: straight) only while the goal point lies within this angle of its axis, ahead or
         #: behind, or within the goal tolerances (decision 7, docs/closed_loop.md); None: as
