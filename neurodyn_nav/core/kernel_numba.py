@@ -437,22 +437,11 @@ def grow_reach(reach, scratch, pad, y0, y1, x0, x1, dxs, dys, k2s, ois, nslots, 
                 count += np.int64(value != own[c])
             if count:
                 joined += count
-                for r in range(ry0, ry1):  # the box of the cells that joined, row by row
-                    c0 = (r + pad) * wp + x0 + pad - i0
-                    first = -1
-                    for c in range(x1 - x0):
-                        if out[c0 + c] != own[c0 + c]:
-                            first = c
-                            break
-                    if first < 0:
-                        continue
-                    last = first
-                    for c in range(x1 - x0 - 1, first, -1):
-                        if out[c0 + c] != own[c0 + c]:
-                            last = c
-                            break
-                    by0, by1 = min(by0, r), max(by1, r + 1)
-                    bx0, bx1 = min(bx0, x0 + first), max(bx1, x0 + last + 1)
+                for c in range(length):
+                    if out[c] != own[c]:
+                        iy, ix = (i0 + c) // wp - pad, (i0 + c) % wp - pad
+                        by0, by1 = min(by0, iy), max(by1, iy + 1)
+                        bx0, bx1 = min(bx0, ix), max(bx1, ix + 1)
     for k in range(n_theta):  # every plane has read the old reach: write the new one
         for iy in range(y0, y1):
             i0 = (iy + pad) * wp + x0 + pad
