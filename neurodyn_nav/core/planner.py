@@ -348,12 +348,12 @@ class Planner:
         """
         Return True when the present location came back to one neuron :attr:`hunt_visits` times.
 
-        Counted since the last goal, obstacle layer, map, recovery or :meth:`set_pose`. In a
-        landscape that does not change, the ascent never comes back to a neuron; a car that
-        does is cycling through re-synchronisations (it reaches each command location only
-        within the reach, a cell off, and is put back on a neuron it held before), and the
-        progress check never sees it: it keeps moving. The runner and the planner node treat
-        it as a failed progress check (docs/closed_loop.md, decision 8).
+        Counted since the last goal, map, recovery, :meth:`set_pose` or obstacle layer that
+        changed the obstacles. In a landscape that does not change, the ascent never comes back
+        to a neuron; a car that does is cycling through re-synchronisations (it reaches each
+        command location only within the reach, a cell off, and is put back on a neuron it held
+        before), and the progress check never sees it: it keeps moving. The runner and the
+        planner node treat it as a failed progress check (docs/closed_loop.md, decision 8).
         """
         return self.hunt_visits is not None and bool(self._visits) and \
             max(self._visits.values()) >= self.hunt_visits
