@@ -200,7 +200,11 @@ class NeuralField:
 
     # ----------------------------------------------------------------------------- inputs
     def set_obstacles(self, mask):
-        """Set the obstacle cells (bool ``[iy, ix]``): every heading of them gets ``-E``."""
+        """
+        Set the obstacle cells (bool ``[iy, ix]``): every heading of them gets ``-E``.
+
+        Return True when the cells changed.
+        """
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != self._obstacles.shape:
             raise ValueError(f'obstacle mask has shape {mask.shape}, expected '
@@ -224,6 +228,7 @@ class NeuralField:
                              region=(int(rows[0]) - pad, int(rows[-1]) + 1 + pad,
                                      int(cols[0]) - pad, int(cols[-1]) + 1 + pad))
             self._reset_reach()
+        return changed
 
     @property
     def obstacles(self):

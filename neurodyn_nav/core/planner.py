@@ -197,11 +197,10 @@ class Planner:
         covered = goal is not None and not self._free_cell(occupied, goal[0], goal[1])
         if covered and self.field.target_cell is not None:
             self.field.clear_target()
-        if not np.array_equal(occupied, self.field.obstacles):
+        if self.field.set_obstacles(occupied):
             # a new landscape: the ascent may come back the way it went (a layer sent again
             # unchanged is not one, or a layer republished at 5 Hz would hide any hunting)
             self._visits.clear()
-        self.field.set_obstacles(occupied)
         if goal is not None and not covered and (self.goal_blocked or retarget):
             self.field.set_target(*goal)
         self.goal_blocked = covered
