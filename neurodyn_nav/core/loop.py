@@ -167,6 +167,23 @@ class ProgressChecker:
             return True
         return t - self._baseline[2] <= self.params.movement_time_allowance
 
+    def recovery_reason(self, x, y, t, planner):
+        """
+        Return why the robot at (x, y) [m] at ``t`` [s] must recover now, or '' while it need not.
+
+        The one trigger of the runner and the planner node: the progress check fails, or the
+        ``planner`` (:class:`neurodyn_nav.core.planner.Planner`) is hunting (docs/closed_loop.md,
+        decisions 4 and 8). The check runs either way, so that its baseline follows the robot.
+        """
+        progress = self.check(x, y, t)
+        if planner.hunting:
+            return (f'hunting (the present location came back to a neuron '
+                    f'{planner.hunt_visits} times)')
+        if not progress:
+            return (f'no progress ({self.params.required_movement_radius:g} m in '
+                    f'{self.params.movement_time_allowance:g} s)')
+        return ''
+
 
 class BackUp:
     """

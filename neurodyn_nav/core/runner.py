@@ -304,7 +304,7 @@ def _run_tracking(sim, options, tracking_params, car_params):
             if backup is not None:
                 pass  # recovering: the controller drives the back-up until it is done
             elif status.state == plan_states.PLANNING:
-                if not progress.check(state.x, state.y, t) or planner.hunting:
+                if progress.recovery_reason(state.x, state.y, t, planner):
                     recoveries += 1
                     progress.reset()
                     backup = loop.BackUp(sim.world, (state.x, state.y, state.yaw))

@@ -349,16 +349,12 @@ class PlannerNode(Node):
             self._planner.recover(x, y, yaw)
             self._progress.reset()
             return None
-        hunting = self._planner.hunting
-        if self._progress.check(x, y, time.monotonic()) and not hunting:
+        why = self._progress.recovery_reason(x, y, time.monotonic(), self._planner)
+        if not why:
             return None
         self._recoveries += 1
         self._progress.reset()
         self._backup = loop.BackUp(self._planner.world, (x, y, yaw))
-        why = (f'hunting (the present location came back to a neuron '
-               f'{self._planner.hunt_visits} times)' if hunting else
-               f'no progress ({self._progress.params.required_movement_radius:g} m in '
-               f'{self._progress.params.movement_time_allowance:g} s)')
         self.get_logger().warning(
             f'{why}: backing up '
             f'{"backwards" if self._backup.direction < 0 else "forwards"}, then replanning '
