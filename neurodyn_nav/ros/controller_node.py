@@ -32,6 +32,7 @@ from neurodyn_nav.core.tracking import (
     TrackingParams,
 )
 from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
@@ -121,11 +122,12 @@ class ControllerNode(Node):
             raise ParameterError(str(error)) from None
         self._dt = 1.0 / rate  # [s] the command is held over one period
         self._phi = 0.0  # [rad] steering state
-        self._odom = None  # (x, y, yaw, monotonic receive time)
+        self._time = NodeTime(self)
+        self._odom = None  # (x, y, yaw, node time of the pose [s])
         self._plan = None  # (N, 3) poses, or None
-        self._plan_time = -math.inf
+        self._plan_time = -math.inf  # [s] node time of the newest plan
         self._stopped = True
-        self._stopped_at = time.monotonic()  # [s] monotonic time of the last stop
+        self._stopped_at = self._time.now()  # [s] node time of the last stop
         self._cmd_pub = self.create_publisher(TwistStamped if self._stamped else Twist,
                                               'cmd_vel', RELIABLE)
         self._steer_pub = self.create_publisher(Vector3Stamped, 'steering_rate', RELIABLE)
@@ -144,7 +146,7 @@ class ControllerNode(Node):
         except ValueError as error:
             self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
             return
-        self._odom = (x, y, yaw, time.monotonic())
+        self._odom = (x, y, yaw, self._time.of(msg.header, 'odometry'))
 
     def _on_plan(self, msg: Path) -> None:
         try:
@@ -153,14 +155,20 @@ class ControllerNode(Node):
         except ValueError as error:
             self.get_logger().error(f'ignoring plan: {error}', throttle_duration_sec=2.0)
             return
-        self._plan_time = time.monotonic()
+        self._plan_time = self._time.of(msg.header, 'plan')
         if self._plan is not None and np.array_equal(poses, self._plan):
             return  # the same plan again: keep the projection where it is
         self._plan = poses
         self._controller.set_path(poses)
 
     def _tick(self) -> None:
-        now = time.monotonic()
+        now = self._time.now()
+        back = self._time.jumped_back()
+        if back:
+            self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
+                                      'stopping until new odometry and a new plan')
+            self._odom, self._plan, self._plan_time = None, None, -math.inf
+            self._stopped_at = now
         if self._odom is None or now - self._odom[3] > self._odom_timeout:
             if self._odom is not None:
                 self.get_logger().warning('odometry is stale: stopping',
@@ -204,10 +212,10 @@ class ControllerNode(Node):
         """
         if not self._stopped:
             self._stopped = True
-            self._stopped_at = time.monotonic()
+            self._stopped_at = self._time.now()
             self._phi = 0.0
             self._controller.reset()
-        if time.monotonic() - self._stopped_at <= self._stop_hold:
+        if self._time.now() - self._stopped_at <= self._stop_hold:
             self._publish_cmd(0.0, 0.0)
 
     def _publish_cmd(self, v: float, w: float) -> None:

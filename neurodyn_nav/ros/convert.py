@@ -238,14 +238,18 @@ def odom_to_msg(x: float, y: float, yaw: float, v: float, yaw_rate: float, *, fr
     return msg
 
 
-def status_to_msg(status, *, name: str, stamp, values=()) -> DiagnosticArray:
+def status_to_msg(status, *, name: str, hardware_id: str, stamp,
+                  values=()) -> DiagnosticArray:
     """
     Return a DiagnosticArray with one status: ``message`` is the PlanStatus state.
+
+    ``name`` is the node's full name (``/r1/neural_field_planner``), so that an aggregator of
+    ``/diagnostics`` tells two robots apart; ``hardware_id`` names the robot.
 
     ``values`` are extra ``(key, value)`` pairs; ms per update and iterations are always there.
     """
     entry = DiagnosticStatus(level=_LEVELS.get(status.state, DiagnosticStatus.WARN), name=name,
-                             message=status.state, hardware_id='')
+                             message=status.state, hardware_id=hardware_id)
     pairs = [('ms_per_update', f'{status.ms_per_update:.3f}'),
              ('iterations', str(status.iterations))]
     if getattr(status, 'reason', ''):

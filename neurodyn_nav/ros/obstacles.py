@@ -28,12 +28,12 @@ the simulator log when they take it.
 import argparse
 import math
 import sys
-import time
 
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import (GridGeometry, load_map, MapError, OccupancyMap, resample,
                                      World)
 from neurodyn_nav.ros import convert, spin
+from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
 from rclpy.duration import Duration
@@ -171,16 +171,17 @@ def _settle_subscribers(node: ObstaclesHelper, options) -> int:
     Our own subscription (to read the present layer) counts on both sides and is not reported.
     """
     topic = node.publisher.topic_name
-    state = {'seen': None, 'since': time.monotonic()}
+    clock = NodeTime(node)
+    state = {'seen': None, 'since': clock.now()}
 
     def settled() -> bool:
         graph = node.count_subscribers(topic)
         matched = node.publisher.get_subscription_count()
         if (graph, matched) != state['seen']:
-            state['seen'], state['since'] = (graph, matched), time.monotonic()
+            state['seen'], state['since'] = (graph, matched), clock.now()
         others = matched - 1
         return matched >= graph and others >= options.subscribers and \
-            time.monotonic() - state['since'] >= SETTLE
+            clock.now() - state['since'] >= SETTLE
 
     spin.spin_until_stopped(node, until=settled, timeout=options.wait)
     return max(0, node.publisher.get_subscription_count() - 1)

@@ -218,6 +218,22 @@ def speed_overrides(speed: float, base: dict) -> dict:
     return out
 
 
+def sim_time_overrides(real_time_factor: float) -> dict:
+    """
+    Return per-node overrides that run a system on simulated time, ``real_time_factor`` x.
+
+    The simulator makes the time and publishes ``/clock`` (``publish_clock``); every other node
+    takes it (``use_sim_time``), so each timeout and rate is in simulated seconds and the run
+    per simulated second is the one on the wall clock (docs/ros.md, "Time").
+    """
+    if not (math.isfinite(real_time_factor) and 0.01 <= real_time_factor <= 100.0):
+        raise ValueError(f'real_time_factor must lie in [0.01, 100], got {real_time_factor!r}')
+    out = {node: {'use_sim_time': True} for node in NODES.values()}
+    out['robot_simulator'] = {'publish_clock': True,
+                              'real_time_factor': float(real_time_factor)}
+    return out
+
+
 def scenario_overrides(scenario, base: dict) -> dict:
     """
     Return per-node overrides for a scenario: its headings, its radius and its start pose.

@@ -24,7 +24,9 @@ from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
 from neurodyn_nav.core.world import MapError, occupied_cells
 from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.clock import age_reason, NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.logs import StreamLog
 from neurodyn_nav.ros.params import BIG, declare_field, ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
@@ -63,6 +65,9 @@ class PlannerNode(Node):
         unknown = params.declare('unknown_is_obstacle', True,
                                  'unknown map cells (-1) count as obstacles')
         self._frame = params.declare('frame_id', 'map', 'frame of map, goals, odometry, plans')
+        hardware_id = params.declare(
+            'hardware_id', '', "the robot's name in /diagnostics (empty: the namespace, else "
+            "'robot')")
         rate = params.declare('update_rate', 20.0, 'planner cycles per second [Hz]',
                               low=0.1, high=1000.0)
         self._updates = params.declare(
@@ -119,7 +124,11 @@ class PlannerNode(Node):
                 yaw_goal_tolerance=yaw_goal_tolerance, planning_resolution=planning_resolution)
         except ValueError as error:
             raise ParameterError(str(error)) from None
-        self._odom = None  # (x, y, yaw, monotonic receive time [s])
+        self._time = NodeTime(self)
+        self._hardware_id = hardware_id or self.get_namespace().strip('/') or 'robot'
+        self._goal_log = StreamLog(self.get_logger(), self._time.now)
+        self._layer_log = StreamLog(self.get_logger(), self._time.now)
+        self._odom = None  # (x, y, yaw, node time of the pose [s])
         self._backup = None  # loop.BackUp while recovering
         self._recoveries = 0
         self._pending_goal = None  # a goal received before the first map
@@ -196,8 +205,8 @@ class PlannerNode(Node):
             self._reject('obstacles', str(error))
             return
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
-                               f'(layer {convert.layer_digest(data, geometry)})')
+        self._layer_log.note(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
+                             f'(layer {convert.layer_digest(data, geometry)})')
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')
@@ -220,7 +229,7 @@ class PlannerNode(Node):
             return
         self._problem = ''
         heading = 'any heading' if yaw is None else f'heading {yaw:.3f} rad'
-        self.get_logger().info(f'goal: ({x:.2f}, {y:.2f}), {heading}')
+        self._goal_log.note(f'goal: ({x:.2f}, {y:.2f}), {heading}')
         self._cycle()  # the change takes effect now, not at the next tick (decision 21)
 
     def _on_cancel(self, msg: Empty) -> None:
@@ -261,7 +270,7 @@ class PlannerNode(Node):
             self._problem = f'odometry: {error}'
             self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
             return
-        self._odom = (x, y, yaw, time.monotonic())
+        self._odom = (x, y, yaw, self._time.of(msg.header, 'odometry'))
 
     # ------------------------------------------------------------------------------- cycle
     def _spread(self) -> None:
@@ -275,14 +284,14 @@ class PlannerNode(Node):
         command is published as soon as the activity is at the robot; then the timer stops, as
         it does when ``spread_budget`` is set to 0 meanwhile.
         """
-        now = time.monotonic()
+        now = time.perf_counter()  # a compute budget: wall time, whatever the node clock
         if self._spread_fraction <= 0.0 or not self._planner.spreading():
             self._spread_timer.cancel()  # set to 0 meanwhile, or done by the steady cycle
             return
         if self._spread_busy > self._spread_fraction * (now - self._spread_began):
             return
         still = self._planner.spread(SLICE)
-        self._spread_busy += time.monotonic() - now
+        self._spread_busy += time.perf_counter() - now
         if not still:
             self._spread_timer.cancel()
             self._cycle(spread=False)  # publish at once
@@ -290,8 +299,16 @@ class PlannerNode(Node):
     def _cycle(self, spread=True) -> None:
         """One planner cycle: odometry in, the core's cycle, plan and command out."""
         self._cycles += 1
-        fresh = self._odom is not None and \
-            time.monotonic() - self._odom[3] <= self._odom_timeout
+        now = self._time.now()
+        back = self._time.jumped_back()
+        if back:
+            self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
+                                      'waiting for new odometry; the progress check restarts')
+            self._odom, self._backup = None, None
+            self._progress.reset()
+            self._last_status_time = -math.inf
+        age = None if self._odom is None else now - self._odom[3]
+        fresh = age is not None and age <= self._odom_timeout
         pose_problem = None
         if fresh and self._planner.field is not None:
             try:
@@ -305,12 +322,12 @@ class PlannerNode(Node):
                                           core.WAITING_FOR_ACTIVITY):
             if pose_problem is None:
                 pose_problem = 'no odometry yet' if self._odom is None else \
-                    f'odometry is stale (older than odom_timeout {self._odom_timeout:g} s)'
+                    age_reason('odometry', age, self._odom_timeout, 'odom_timeout')
             status = core.PlanStatus(core.WAITING_FOR_POSE, ms_per_update=status.ms_per_update,
                                      iterations=status.iterations, reason=pose_problem)
         stamp = self.get_clock().now().to_msg()
         moving = status.state == core.PLANNING
-        plan = self._recovery(status, fresh) if moving else None
+        plan = self._recovery(status, fresh, now) if moving else None
         if not moving:
             self._backup = None
             self._progress.reset()  # waiting is not a lack of progress
@@ -323,7 +340,7 @@ class PlannerNode(Node):
         self._publish_status(status, stamp)
         if spread and self._spread_fraction > 0.0 and self._spread_timer.is_canceled() \
                 and self._planner.spreading():
-            self._spread_began, self._spread_busy = time.monotonic(), 0.0
+            self._spread_began, self._spread_busy = time.perf_counter(), 0.0
             self._spread_timer.reset()
         if self._activity_every and self._cycles % self._activity_every == 0 \
                 and self._planner.field is not None:
@@ -331,7 +348,7 @@ class PlannerNode(Node):
                 self._planner.field.log_activity(), self._planner.field.geometry,
                 frame_id=self._frame, stamp=stamp))
 
-    def _recovery(self, status, fresh):
+    def _recovery(self, status, fresh, now):
         """
         Run the core's progress check; return the back-up plan while recovering, else None.
 
@@ -349,7 +366,7 @@ class PlannerNode(Node):
             self._planner.recover(x, y, yaw)
             self._progress.reset()
             return None
-        why = self._progress.recovery_reason(x, y, time.monotonic(), self._planner)
+        why = self._progress.recovery_reason(x, y, now, self._planner)
         if not why:
             return None
         self._recoveries += 1
@@ -362,7 +379,7 @@ class PlannerNode(Node):
         return self._backup.path()
 
     def _publish_status(self, status, stamp) -> None:
-        now = time.monotonic()
+        now = self._time.now()
         changed = status.state != self._last_state
         if changed:
             self._log_state(status)
@@ -379,7 +396,8 @@ class PlannerNode(Node):
             values.append(('present', '{:.3f} {:.3f} {:.4f}'.format(*status.present)))
         if self._problem:
             values.append(('last_rejected', self._problem))
-        msg = convert.status_to_msg(status, name=self.get_name(), stamp=stamp, values=values)
+        msg = convert.status_to_msg(status, name=self.get_fully_qualified_name(),
+                                    hardware_id=self._hardware_id, stamp=stamp, values=values)
         self._status_pub.publish(msg)
         self._diagnostics_pub.publish(msg)
 

@@ -33,6 +33,7 @@ from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.core.world import load_map, MapError, World
 from neurodyn_nav.ros import convert, spin
+from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
 from rclpy.duration import Duration
@@ -87,8 +88,9 @@ class ScenarioDriver(Node):
         self._fired = []
         self._goal = self._scenario.goal
         self._odom = None  # (x, y, yaw)
-        self._odom_time = -math.inf  # monotonic receive time of the last odometry
-        self._placed_time = None  # monotonic time of the last initialpose
+        self._time = NodeTime(self)
+        self._odom_time = -math.inf  # [s] node time of the last odometry
+        self._placed_time = None  # [s] node time of the last initialpose
         self._counter = None  # loop.CellCounter from the start of the run
         self._steps = 0
         self._length = 0.0
@@ -96,8 +98,8 @@ class ScenarioDriver(Node):
         self._collision_reported = False
         self._phase = 'placing'
         self._last_send = -math.inf
-        self._began = None  # monotonic time of the first goal
-        self._created = time.monotonic()
+        self._began = None  # [s] node time of the first goal
+        self._created = None  # [s] node time of the first tick (a sim clock may start late)
         self.result = None
         self._unacked = 0  # layers not acknowledged by every subscriber of obstacles
         self._map_pub = self.create_publisher(OccupancyGrid, 'map', LATCHED)
@@ -136,7 +138,7 @@ class ScenarioDriver(Node):
         goal = self._goal
         self._goal_pub.publish(convert.pose_stamped(goal.x, goal.y, goal.yaw,
                                                     frame_id=self._frame, stamp=self._now()))
-        self._last_send = time.monotonic()
+        self._last_send = self._time.now()
 
     def _send_start(self) -> None:
         start = self._scenario.start
@@ -146,7 +148,7 @@ class ScenarioDriver(Node):
         msg.pose.pose = convert.pose_stamped(start.x, start.y, start.yaw, frame_id=self._frame,
                                              stamp=msg.header.stamp).pose
         self._initial_pub.publish(msg)
-        self._last_send = self._placed_time = time.monotonic()
+        self._last_send = self._placed_time = self._time.now()
 
     # ------------------------------------------------------------------------------- inputs
     def _on_status(self, msg: DiagnosticArray) -> None:
@@ -178,7 +180,7 @@ class ScenarioDriver(Node):
             self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
             return
         previous, self._odom = self._odom, (x, y, yaw)
-        self._odom_time = time.monotonic()
+        self._odom_time = self._time.now()
         if self._phase != 'running':
             return
         if previous is not None:
@@ -201,7 +203,7 @@ class ScenarioDriver(Node):
                 self._goal = event.goal
                 self._send_goal()
             self._fired.append({'event': index, 'at': note['at'], 'steps': self._steps,
-                                'time_s': round(time.monotonic() - self._began, 3)})
+                                'time_s': round(self._time.now() - self._began, 3)})
             self.get_logger().info(
                 f'event {index} fired at ({x:.2f}, {y:.2f}) after {self._steps} steps: '
                 f'{len(event.add_obstacles)} box(es) added, {len(event.remove_obstacles)} '
@@ -221,7 +223,18 @@ class ScenarioDriver(Node):
             self._finish(reached=True, collided=False, why='goal reached')
 
     def _tick(self) -> None:
-        now = time.monotonic()
+        now = self._time.now()
+        if self._created is None:
+            self._created = now
+        back = self._time.jumped_back()
+        if back and self._phase != 'done':
+            self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
+                                      "the run's times restart from now")
+            self._created = now
+            self._began = now if self._began is not None else None
+            self._last_send = -math.inf
+            self._odom_time = -math.inf
+            self._placed_time = None if self._placed_time is None else now
         if self._phase == 'placing':
             if now - self._created < self._start_delay:
                 return
@@ -257,7 +270,7 @@ class ScenarioDriver(Node):
         self.result = {
             'scenario': self._scenario.name, 'reached': reached, 'collided': collided,
             'timed_out': timed_out,
-            'time_s': round(time.monotonic() - (self._began or self._created), 3),
+            'time_s': round(self._time.now() - (self._began or self._created or 0.0), 3),
             'path_length': round(self._length, 3), 'steps': self._steps,
             'events_fired': self._fired,
             'final_pose': None if odom is None else [round(v, 3) for v in odom],
@@ -278,6 +291,7 @@ class ScenarioDriver(Node):
 _USAGE = 'usage: scenario [FILE.yaml] [--wait-for NODE ...] [--ros-args ...]'
 _ONE_SHOT = ('initialpose', 'goal_pose')  # the driver's volatile topics: a late match misses them
 _WAIT_FOR_TIMEOUT = 30.0  # [s] longest wait for the --wait-for nodes
+_WAIT_POLL = 0.05  # [s] between two looks at the graph
 
 
 def _parse_main(positional):
@@ -317,14 +331,15 @@ def _wait_for_subscribers(node, names) -> None:
                 return False
         return True
 
-    deadline = time.monotonic() + _WAIT_FOR_TIMEOUT
+    polls = 0  # the node does not spin yet (its clock may be a simulated one): poll counts
     while not matched() and not spin.stop_requested:
-        if time.monotonic() > deadline:
+        polls += 1
+        if polls * _WAIT_POLL > _WAIT_FOR_TIMEOUT:
             node.get_logger().warning(
                 f'{", ".join(names)} did not subscribe to {", ".join(sorted(topics))} within '
                 f'{_WAIT_FOR_TIMEOUT:g} s: placing the robot anyway')
             return
-        time.sleep(0.05)
+        time.sleep(_WAIT_POLL)
     if not spin.stop_requested:
         node.get_logger().info(f'{", ".join(names)} subscribed: placing the robot')
 

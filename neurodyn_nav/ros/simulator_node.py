@@ -10,14 +10,21 @@ Twist to the car's inputs (the core's conversion, :mod:`neurodyn_nav.core.robot`
 ``u1 = linear.x``; the commanded steering angle is ``phi_c = atan(l angular.z / linear.x)``
 (:func:`steering_from_twist`: held while ``|linear.x|`` is below 1 mm/s, where it is undefined),
 and the steering moves towards it at up to ``phi_rate_max``
-(:func:`steering_rate_towards`: ``u2 = clamp((phi_c - phi) / dt, +-phi_rate_max)``). Then
-:func:`step` integrates the car exactly over ``dt = 1 / rate``. A collision is the core's
-:meth:`World.in_obstacle` on the map and the obstacle layer. A stale ``cmd_vel`` (older than
-``cmd_vel_timeout``) stops the robot; ``initialpose`` puts it there with phi = 0.
+(:func:`steering_rate_towards`: ``u2 = clamp((phi_c - phi) / h, +-phi_rate_max)``). Then
+:func:`step` integrates the car exactly over the time the node clock advanced since the last
+tick, in substeps ``h`` of at most ``1 / rate``: a coarse ``/clock`` (or a late timer) loses no
+motion. A collision is the core's :meth:`World.in_obstacle` on the map and the obstacle layer.
+A ``cmd_vel`` older than ``cmd_vel_timeout`` (node clock) stops the robot; ``initialpose`` puts
+it there with phi = 0. A clock that jumps back (a simulator reset) is reported; the robot stays
+where it is and waits for a new command.
+
+``publish_clock``: the simulator makes the simulated time itself and publishes it on ``/clock``
+(rosgraph_msgs/Clock, one message per tick of ``1 / rate`` simulated seconds), ticking on the
+wall clock ``real_time_factor`` times faster than real time; the other nodes run with
+``use_sim_time: true``. docs/ros.md, "Time".
 """
 
 import math
-import time
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
@@ -30,15 +37,24 @@ from neurodyn_nav.core.robot import (
 )
 from neurodyn_nav.core.world import MapError, OccupancyMap, occupied_cells, World
 from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.clock import NodeTime, steady_clock
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.logs import StreamLog
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
 
 
 def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+#: /clock as rclpy's time source subscribes to it
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 class SimulatorNode(Node):
@@ -63,6 +79,12 @@ class SimulatorNode(Node):
                                 high=BIG),
                  params.declare('start_yaw', 0.0, 'yaw before any initialpose [rad]',
                                 low=-2 * math.pi, high=2 * math.pi))
+        self._publish_clock = params.declare(
+            'publish_clock', False, 'make the simulated time and publish it on /clock (the '
+            'other nodes then run with use_sim_time: true)')
+        factor = params.declare(
+            'real_time_factor', 1.0, 'with publish_clock: simulated seconds per wall second',
+            low=0.01, high=100.0)
         self._stop_on_collision = params.declare(
             'stop_on_collision', True, 'after a collision the robot stays put until placed '
             'anew (initialpose)', read_only=False,
@@ -71,16 +93,24 @@ class SimulatorNode(Node):
             self._car = CarParams(**car)
         except ValueError as error:
             raise ParameterError(str(error)) from None
-        self._dt = 1.0 / rate
+        self._dt = 1.0 / rate  # [s] the longest integration substep
+        self._dt_ns = int(round(1e9 / rate))  # [ns] one tick of the simulated clock
+        self._sim_ns = 0  # [ns] the simulated time, with publish_clock
+        self._time = NodeTime(self, source=(lambda: self._sim_ns * 1e-9)
+                              if self._publish_clock else None)
+        self._last_step = None  # [s] node time up to which the car is integrated
+        self._layer_log = StreamLog(self.get_logger(), self._time.now)
         self._state = CarState(*start, 0.0)
         self._phi_command = 0.0
-        self._cmd = None  # (u1, yaw_rate, monotonic receive time)
+        self._cmd = None  # (u1, yaw_rate, node time of arrival [s])
         self._world = None  # the core World of the map and the obstacle layer (collisions)
         self._obstacles = None  # (data, geometry) of the last good layer
         self._obstacles_stamp = None
         self._collided = False
         self._inside = False  # the base point is in an obstacle cell (placed or driven there)
         self._last_collision_publish = -math.inf
+        self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS) \
+            if self._publish_clock else None
         self._odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
         self._collision_pub = self.create_publisher(Bool, 'collision', LATCHED)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd, RELIABLE)
@@ -88,10 +118,20 @@ class SimulatorNode(Node):
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  RELIABLE)
-        self._timer = self.create_timer(self._dt, self._tick)
+        if self._publish_clock:
+            self._timer = self.create_timer(self._dt / factor, self._tick, clock=steady_clock())
+        else:
+            self._timer = self.create_timer(self._dt, self._tick)
         self._publish_collision()
+        clock = f', publishing /clock at {factor:g} x real time' if self._publish_clock else ''
         self.get_logger().info(f'simulator: {rate:g} Hz, robot at ({start[0]:g}, {start[1]:g}, '
-                               f'{start[2]:g})')
+                               f'{start[2]:g}){clock}')
+
+    def _stamp(self):
+        """Return the node time as a message stamp (the simulated time with publish_clock)."""
+        if self._publish_clock:
+            return Time(nanoseconds=self._sim_ns).to_msg()
+        return self.get_clock().now().to_msg()
 
     # ------------------------------------------------------------------------------- inputs
     def _on_cmd(self, msg: Twist) -> None:
@@ -101,7 +141,7 @@ class SimulatorNode(Node):
                                     throttle_duration_sec=2.0)
             self._cmd = None
             return
-        self._cmd = (float(v), float(w), time.monotonic())
+        self._cmd = (float(v), float(w), self._time.now())
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
@@ -134,8 +174,8 @@ class SimulatorNode(Node):
                 return
         self._obstacles = grid
         self._obstacles_stamp = stamp or self._obstacles_stamp
-        self.get_logger().info(f'obstacles: {int(occupied_cells(grid[0]).sum())} occupied cells '
-                               f'(layer {convert.layer_digest(*grid)})')
+        self._layer_log.note(f'obstacles: {int(occupied_cells(grid[0]).sum())} occupied cells '
+                             f'(layer {convert.layer_digest(*grid)})')
         self._check_inside(placed=True)
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
@@ -178,32 +218,63 @@ class SimulatorNode(Node):
 
     def _publish_collision(self) -> None:
         self._collision_pub.publish(Bool(data=self._collided))
-        self._last_collision_publish = time.monotonic()
+        self._last_collision_publish = self._time.now()
 
     def _tick(self) -> None:
-        now = time.monotonic()
-        u1 = 0.0
-        if self._cmd is not None and now - self._cmd[2] <= self._cmd_timeout:
-            u1, w, _ = self._cmd
-            self._phi_command = steering_from_twist(u1, w, self._phi_command, self._car)
-        elif self._cmd is not None:
-            # a normal stop (the controller is silent after its stop_hold): not a warning
-            self.get_logger().info('cmd_vel is stale: the robot stops',
-                                   throttle_duration_sec=2.0)
+        if self._publish_clock:
+            self._sim_ns += self._dt_ns
+            self._clock_pub.publish(Clock(clock=Time(nanoseconds=self._sim_ns).to_msg()))
+        now = self._time.now()
+        back = self._time.jumped_back()
+        if back:
+            self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?):'
+                                      ' the robot stays where it is until a new cmd_vel')
             self._cmd = None
-        if self._collided and self._stop_on_collision:
-            u1 = 0.0
-        u2 = steering_rate_towards(self._phi_command, self._state.phi, self._dt, self._car)
-        self._state = step(self._state, u1, u2, self._dt, self._car)
-        if u1 != 0.0:
-            self._check_inside(placed=False)
+            self._last_collision_publish = -math.inf
+        if self._last_step is None or back:
+            self._last_step = now
+        elapsed, self._last_step = now - self._last_step, now
+        u1 = self._advance(now, elapsed)
         s = self._state
         self._odom_pub.publish(convert.odom_to_msg(
             s.x, s.y, s.yaw, u1, u1 * math.tan(s.phi) / self._car.wheelbase,
-            frame_id=self._frame, child_frame_id=self._child,
-            stamp=self.get_clock().now().to_msg()))
+            frame_id=self._frame, child_frame_id=self._child, stamp=self._stamp()))
         if now - self._last_collision_publish >= 1.0:
             self._publish_collision()
+
+    def _advance(self, now: float, elapsed: float) -> float:
+        """
+        Integrate the car over the ``elapsed`` [s] up to ``now``; return the applied u1 [m/s].
+
+        It drives while the newest cmd_vel is fresh (up to its arrival + ``cmd_vel_timeout``),
+        in substeps of at most ``1 / rate``, and stands for the rest (the steering still moves).
+        """
+        drive, u1 = 0.0, 0.0
+        if self._cmd is not None:
+            u1, w, arrived = self._cmd
+            self._phi_command = steering_from_twist(u1, w, self._phi_command, self._car)
+            drive = min(elapsed, max(0.0, arrived + self._cmd_timeout - (now - elapsed)))
+            if arrived + self._cmd_timeout < now:
+                # a normal stop (the controller is silent after its stop_hold): not a warning
+                self.get_logger().info('cmd_vel is stale: the robot stops',
+                                       throttle_duration_sec=2.0)
+                self._cmd = None
+        if self._collided and self._stop_on_collision:
+            drive = 0.0
+        u1 = min(max(u1, -self._car.v_max), self._car.v_max) if drive > 0.0 else 0.0
+        substeps = max(1, math.ceil(drive / self._dt - 1e-9)) if drive > 0.0 else 0
+        for _ in range(substeps):
+            h = drive / substeps
+            u2 = steering_rate_towards(self._phi_command, self._state.phi, h, self._car)
+            self._state = step(self._state, u1, u2, h, self._car)
+            self._check_inside(placed=False)
+            if self._collided and self._stop_on_collision:
+                break
+        rest = elapsed - drive
+        if rest > 0.0:
+            u2 = steering_rate_towards(self._phi_command, self._state.phi, rest, self._car)
+            self._state = step(self._state, 0.0, u2, rest, self._car)
+        return u1 if self._cmd is not None else 0.0
 
 
 def main(args=None) -> int:

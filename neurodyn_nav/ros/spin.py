@@ -10,8 +10,8 @@ argument`` and the node dies with a traceback and exit code 1, skipping its last
 
 import signal
 import sys
-import time
 
+from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.params import ParameterError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -54,17 +54,20 @@ def spin_until_stopped(node, *, until=None, timeout: float = None) -> bool:
     """
     Spin ``node`` until a stop is requested, ``until()`` is true or ``timeout`` [s] passes.
 
+    The timeout is counted on the node's clock (simulated time with ``use_sim_time``).
+
     :returns: whether ``until()`` became true.
     :raises ExternalShutdownException: when the context is shut down from elsewhere.
     """
-    deadline = None if timeout is None else time.monotonic() + timeout
+    clock = NodeTime(node)
+    deadline = None if timeout is None else clock.now() + timeout
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         while not stop_requested:
             if until is not None and until():
                 return True
-            wait = POLL if deadline is None else min(POLL, deadline - time.monotonic())
+            wait = POLL if deadline is None else min(POLL, deadline - clock.now())
             if wait <= 0.0:
                 break
             executor.spin_once(timeout_sec=wait)
