@@ -42,6 +42,7 @@ setup(
             'controller = neurodyn_nav.ros.controller_node:main',
             'simulator = neurodyn_nav.ros.simulator_node:main',
             'scenario = neurodyn_nav.ros.scenario_node:main',
+            'manager = neurodyn_nav.ros.manager:main',
             'obstacles = neurodyn_nav.ros.obstacles:main',
             'record = neurodyn_nav.bag.record:main',
             'replay = neurodyn_nav.bag.replay:main',

@@ -44,6 +44,27 @@ neural_field_planner:
     status_period: 1.0        # [s] planner_status at least this often, and on every change
     required_movement_radius: 0.5  # [m] progress check (Nav2's): move this far ...
     movement_time_allowance: 10.0  # [s] ... within this long, or back up 1 m and replan
+    # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
+    # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    odom_frame: odom
+    pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
+    pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
+    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+    hardware_id: ''           # the robot's name in /diagnostics ('': the namespace, or robot)
+    footprint: ''             # Nav2's [[x, y], ...] in base_link: obstacles are inflated by
+                              # its circumscribed radius instead of robot_radius ('': round)
+    footprint_padding: 0.0    # [m]
+    # the laser scan's obstacle layer (Nav2's obstacle layer: marks hits, clears along rays)
+    scan_topic: scan          # sensor_msgs/LaserScan ('' for none)
+    base_frame: base_link     # the scan's frame (the sensor at the reference point)
+    obstacle_max_range: 5.0   # [m] readings up to this mark
+    obstacle_min_range: 0.0   # [m]
+    raytrace_max_range: 6.0   # [m] rays clear up to this
+    raytrace_min_range: 0.0   # [m]
+    marking: true
+    clearing: true
+    inf_is_valid: true        # +inf (no return) clears up to raytrace_max_range
+    autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 tracking_controller:
   ros__parameters:
@@ -81,6 +102,13 @@ tracking_controller:
     plan_timeout: 1.0         # [s] older plan: zero Twist
     stop_hold: 1.0            # [s] zero Twist repeated this long after a stop, then silence
     publish_stamped: false    # cmd_vel as TwistStamped (Jazzy's ros2_controllers; read-only)
+    # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
+    # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    odom_frame: odom
+    pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
+    pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
+    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+    autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 robot_simulator:
   ros__parameters:
@@ -98,6 +126,33 @@ robot_simulator:
     start_y: 0.0              # [m]
     start_yaw: 0.0            # [rad]
     stop_on_collision: true
+    # time: with publish_clock the simulator makes the simulated time and publishes /clock
+    # (every other node then runs with use_sim_time: true)
+    publish_clock: false
+    real_time_factor: 1.0     # simulated seconds per wall second, with publish_clock
+    # frames (REP 105): odometry in map is the truth; in odom it starts at the offset and drifts,
+    # and localization_rate publishes the true map pose as a localizer would
+    map_frame: map
+    odom_offset_x: 0.0        # [m] the odom frame in map, at the start and at each placement
+    odom_offset_y: 0.0        # [m]
+    odom_offset_yaw: 0.0      # [rad]
+    odom_drift_scale: 0.0     # relative error of the distance travelled
+    odom_drift_yaw: 0.0       # [rad/m] heading error per metre
+    localization_rate: 0.0    # [Hz] (0: no localization pose)
+    localization_topic: amcl_pose
+    footprint: ''             # Nav2's [[x, y], ...] in base_link: the collision test covers
+                              # the rectangle ('': the reference point only)
+    footprint_padding: 0.0    # [m]
+    # the simulated lidar (sensor_msgs/LaserScan on scan, in child_frame_id)
+    publish_scan: true
+    scan_range_min: 0.1       # [m]
+    scan_range_max: 12.0      # [m]
+    scan_angle_min: -3.141592653589793   # [rad]
+    scan_angle_max: 3.12413936106985     # [rad] 360 beams 1 degree apart
+    scan_beams: 360
+    scan_noise_std: 0.0       # [m]
+    scan_rate: 10.0           # [Hz]
+    autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 scenario_driver:
   ros__parameters:
@@ -109,3 +164,17 @@ scenario_driver:
     resend_period: 1.0        # [s] initialpose / goal again while not taken
     start_delay: 1.0          # [s] before placing the robot (discovery)
     frame_id: map
+    # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
+    # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    odom_frame: odom
+    pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
+    pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
+    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+
+lifecycle_manager:
+  ros__parameters:
+    # brings the managed nodes up in order and watches them (Nav2's nav2_lifecycle_manager)
+    node_names: [robot_simulator, tracking_controller, neural_field_planner]
+    autostart: true           # bring them up at start
+    heartbeat_period: 0.25    # [s] each node is asked for its state this often
+    bond_timeout: 2.0         # [s] a node that has not answered within this is down

@@ -1,5 +1,5 @@
 """
-Launch the neurodyn_nav system for ROS 2 Jazzy: planner, controller, simulator, scenario driver.
+Launch neurodyn_nav for ROS 2 Jazzy: simulator, controller, planner, lifecycle manager, driver.
 
 ``ros2 launch neurodyn_nav neurodyn_nav.launch.py [scenario:=FILE.yaml] [rviz:=true]``
 
@@ -8,7 +8,9 @@ goal and events of ``scenario`` (default: the house where Door L closes). Pass
 ``scenario:=''`` to start without a driver and use RViz's "2D Pose Estimate" (``initialpose``)
 and "2D Goal Pose" (``goal_pose``) instead, with a map from a map_server. The simulator starts
 at the pose given by ``start_x``, ``start_y``, ``start_yaw`` (parameters) until an initial pose
-arrives. (Here launch_ros is not installable: ``neurodyn-nav demo`` starts the same processes.)
+arrives. The three nodes are managed: the lifecycle manager (Nav2's ``autostart``,
+``node_names``) configures and activates them in order and watches them (docs/ros.md, "Managed
+nodes"). (Here launch_ros is not installable: ``neurodyn-nav demo`` starts the same processes.)
 """
 
 import os
@@ -22,23 +24,27 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    """Return the launch description of the four nodes (and RViz, optional)."""
+    """Return the launch description of the five nodes (and RViz, optional)."""
     share = get_package_share_directory('neurodyn_nav')
     params = os.path.join(share, 'config', 'neurodyn_nav.yaml')
     rviz_config = os.path.join(share, 'config', 'neurodyn_nav.rviz')
     default_scenario = os.path.join(share, 'config', 'scenarios', 'house_door_closes.yaml')
     scenario = LaunchConfiguration('scenario')
+    managed = {'autostart': False}  # the manager brings them up
+    names = ['robot_simulator', 'tracking_controller', 'neural_field_planner']
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value=default_scenario,
                               description="scenario file ('' for none)"),
         DeclareLaunchArgument('rviz', default_value='false', description='start RViz'),
         Node(package='neurodyn_nav', executable='simulator', name='robot_simulator',
-             parameters=[params, {'start_x': 8.0, 'start_y': 75.0, 'start_yaw': 0.0}],
-             output='screen'),
+             parameters=[params, managed, {'start_x': 8.0, 'start_y': 75.0,
+                                           'start_yaw': 0.0}], output='screen'),
         Node(package='neurodyn_nav', executable='controller', name='tracking_controller',
-             parameters=[params], output='screen'),
+             parameters=[params, managed], output='screen'),
         Node(package='neurodyn_nav', executable='planner', name='neural_field_planner',
-             parameters=[params], output='screen'),
+             parameters=[params, managed], output='screen'),
+        Node(package='neurodyn_nav', executable='manager', name='lifecycle_manager',
+             parameters=[params, {'autostart': True, 'node_names': names}], output='screen'),
         Node(package='neurodyn_nav', executable='scenario', name='scenario_driver',
              parameters=[params, {'scenario_file': scenario}], output='screen',
              condition=LaunchConfigurationNotEquals('scenario', '')),

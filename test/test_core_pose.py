@@ -276,3 +276,28 @@ def test_correction_age_and_history_bound():
 def test_bad_params_raise(kwargs, phrase):
     with pytest.raises(ValueError, match=phrase):
         PoseParams(**kwargs)
+
+
+def test_odometry_drift_grows_with_distance_and_localization_removes_it():
+    """A drifting odometry, corrected by an exact localization pose, gives the true pose."""
+    from neurodyn_nav.core.pose import OdometryDrift
+    drift = OdometryDrift(scale=0.02, yaw_per_metre=0.01)
+    true, odom = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    estimator = PoseEstimator()
+    for i in range(1, 201):  # 20 m along an arc, 0.1 m a step
+        new = compose(true, (0.1, 0.0, 0.01))
+        odom, true = drift.advance(odom, true, new), new
+        estimator.add_odometry(i * 0.01, *odom, frame='odom')
+        if i == 150:
+            estimator.add_localization(i * 0.01, *true)
+    assert math.hypot(odom[0] - true[0], odom[1] - true[1]) > 0.3  # it drifted
+    x, y, yaw, _ = estimator.pose()
+    off = math.hypot(x - true[0], y - true[1])  # the 5 m of drift since the correction only
+    assert off < 0.2 and off < 0.5 * math.hypot(odom[0] - true[0], odom[1] - true[1])
+    estimator.add_localization(2.0, *true)
+    x, y, yaw, _ = estimator.pose()
+    assert math.hypot(x - true[0], y - true[1]) < 1e-9
+    assert OdometryDrift().advance((1.0, 2.0, 0.3), true, compose(true, (0.5, 0.1, 0.2))) == \
+        pytest.approx(compose((1.0, 2.0, 0.3), (0.5, 0.1, 0.2)))
+    with pytest.raises(ValueError, match='scale'):
+        OdometryDrift(scale=0.7)

@@ -11,6 +11,7 @@ import math
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from neurodyn_nav.ros.convert import RELIABLE
+from neurodyn_nav.ros.lifecycle import bring_up
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -43,7 +44,8 @@ class Harness:
                           msg.twist.twist.linear.x))
 
     def add(self, node):
-        """Spin ``node`` with the probe."""
+        """Bring ``node`` up (autostart) and spin it with the probe."""
+        bring_up(node)
         self.executor.add_node(node)
         return node
 
@@ -88,7 +90,7 @@ class Harness:
 
 @pytest.fixture
 def harness():
-    """A harness, closed after the test."""
+    """Yield a harness, closed after the test."""
     h = Harness()
     yield h
     h.close()

@@ -144,6 +144,7 @@ def test_declared_names_match_the_file_and_node_only(node):
     same, with the dataclass default.
     """
     from neurodyn_nav.ros.controller_node import ControllerNode
+    from neurodyn_nav.ros.lifecycle import bring_up
     from neurodyn_nav.ros.planner_node import PlannerNode
     from neurodyn_nav.ros.scenario_node import ScenarioDriver
     from neurodyn_nav.ros.simulator_node import SimulatorNode
@@ -156,6 +157,7 @@ def test_declared_names_match_the_file_and_node_only(node):
     for cls, kwargs in ((PlannerNode, {}), (ControllerNode, {}), (SimulatorNode, {}),
                         (ScenarioDriver, {'parameter_overrides': overrides})):
         instance = cls(**kwargs)
+        bring_up(instance)  # a managed node declares its parameters in configure
         try:
             name = instance.get_name()
             declared = set(instance._parameters) - BUILT_IN

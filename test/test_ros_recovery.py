@@ -8,10 +8,12 @@ def test_the_node_backs_up_when_the_planner_hunts():
     """A planner that hunts gets the back-up plan at once, the progress check notwithstanding."""
     from neurodyn_nav.core import planner as core
     from neurodyn_nav.core.world import GridGeometry, OccupancyMap
+    from neurodyn_nav.ros.lifecycle import bring_up
     from neurodyn_nav.ros.planner_node import PlannerNode
     rclpy.init()
     try:
         node = PlannerNode()
+        bring_up(node)
         planner = node._planner
         planner.set_map(OccupancyMap(GridGeometry(30, 12, 1.0, 0.0, 0.0),
                                      np.zeros((12, 30), dtype=np.int8)))

@@ -35,6 +35,7 @@ def console_scripts():
 def graph():
     """Return ``{node name: (published topics, subscribed topics)}`` of the package's nodes."""
     from neurodyn_nav.ros.controller_node import ControllerNode
+    from neurodyn_nav.ros.lifecycle import bring_up
     from neurodyn_nav.ros.planner_node import PlannerNode
     from neurodyn_nav.ros.scenario_node import ScenarioDriver
     from neurodyn_nav.ros.simulator_node import SimulatorNode
@@ -42,6 +43,8 @@ def graph():
     nodes = [PlannerNode(), ControllerNode(), SimulatorNode(), ScenarioDriver(
         parameter_overrides=[Parameter('scenario_file',
                                        value=str(SCENARIOS / 'house_door_closes.yaml'))])]
+    for node in nodes:
+        bring_up(node)  # managed nodes: their publishers and subscriptions come with configure
     out = {node.get_name(): ({p.topic_name for p in node.publishers},
                              {s.topic_name for s in node.subscriptions}) for node in nodes}
     for node in nodes:
@@ -66,7 +69,7 @@ def test_launch_file_names_existing_executables_nodes_and_files():
         assert executable(args['executable'])[0].endswith('/' + args['executable']), \
             'not installed in lib/neurodyn_nav'
         assert args['name'] in sections, f"{args['name']} has no section in {PARAMS}"
-    assert sorted(started) == ['controller', 'planner', 'scenario', 'simulator']
+    assert sorted(started) == ['controller', 'manager', 'planner', 'scenario', 'simulator']
     strings = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                and isinstance(n.value, str)]
     for parts in (('config', 'neurodyn_nav.yaml'), ('config', 'neurodyn_nav.rviz'),

@@ -334,3 +334,31 @@ class PoseEstimator:
                 return (f'the last localization pose (t={self._correction_stamp:.3f} s) is '
                         f'{age:.3f} s old, more than max_correction_age {age_limit} s')
         return ''
+
+
+@dataclass(frozen=True)
+class OdometryDrift:
+    """
+    A wheel-odometry error model for the simulator: scale error and yaw drift per metre.
+
+    Each motion of the car (``before`` -> ``after``, map frame) is added to the odometry pose
+    with its length scaled by ``1 + scale`` and its heading change grown by ``yaw_per_metre``
+    times the length, so the odometry drifts from the truth as a real base's does.
+    """
+
+    scale: float = 0.0  # [1] relative error of the distance travelled
+    yaw_per_metre: float = 0.0  # [rad/m] heading error per metre travelled
+
+    def __post_init__(self):
+        if not (math.isfinite(self.scale) and -0.5 < self.scale < 0.5):
+            raise ValueError(f'odometry drift scale must lie in (-0.5, 0.5), got {self.scale!r}')
+        if not math.isfinite(self.yaw_per_metre):
+            raise ValueError(f'odometry yaw drift must be finite [rad/m], got '
+                             f'{self.yaw_per_metre!r}')
+
+    def advance(self, odom: Pose2, before: Pose2, after: Pose2) -> Pose2:
+        """Return the odometry pose after the car moved from ``before`` to ``after``."""
+        dx, dy, dyaw = compose(inverse(before), after)
+        length = math.hypot(dx, dy)
+        k = 1.0 + self.scale
+        return compose(odom, (k * dx, k * dy, dyaw + self.yaw_per_metre * length))

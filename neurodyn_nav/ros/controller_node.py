@@ -21,7 +21,7 @@ import math
 import time
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from neurodyn_nav.core import robot
 from neurodyn_nav.core.robot import CarParams, CarState
 from neurodyn_nav.core.tracking import (
@@ -34,11 +34,12 @@ from neurodyn_nav.core.tracking import (
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import RELIABLE
+from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
+from neurodyn_nav.ros.pose_input import PoseInput
 from neurodyn_nav.ros.spin import spin_node
 import numpy as np
 from rclpy.duration import Duration
-from rclpy.node import Node
 
 
 def declare_tracking(params: ParameterSet) -> dict:
@@ -90,13 +91,17 @@ def declare_tracking(params: ParameterSet) -> dict:
     }
 
 
-class ControllerNode(Node):
+class ControllerNode(ManagedNode):
     """Tracking controller: plan and odometry in, Twist out."""
 
     def __init__(self, **kwargs) -> None:
-        """Declare the parameters, build the core controller, subscribe and start the timer."""
+        """Create the managed node; ``autostart`` configures and activates it at once."""
         super().__init__('tracking_controller', **kwargs)
-        params = ParameterSet(self)
+        self._cmd_pub = None
+
+    def configure(self) -> None:
+        """Read the parameters, build the core controller, publishers and subscriptions."""
+        params = self.params
         tracking = declare_tracking(params)
         car = declare_car(params)
         rate = params.declare('rate', 50.0, 'control rate [Hz]', low=0.1, high=10000.0)
@@ -123,30 +128,21 @@ class ControllerNode(Node):
         self._dt = 1.0 / rate  # [s] the command is held over one period
         self._phi = 0.0  # [rad] steering state
         self._time = NodeTime(self)
-        self._odom = None  # (x, y, yaw, node time of the pose [s])
+        self._odom = None  # the newest map-frame pose (x, y, yaw, its time [s])
         self._plan = None  # (N, 3) poses, or None
         self._plan_time = -math.inf  # [s] node time of the newest plan
         self._stopped = True
         self._stopped_at = self._time.now()  # [s] node time of the last stop
-        self._cmd_pub = self.create_publisher(TwistStamped if self._stamped else Twist,
-                                              'cmd_vel', RELIABLE)
-        self._steer_pub = self.create_publisher(Vector3Stamped, 'steering_rate', RELIABLE)
-        self._error_pub = self.create_publisher(Vector3Stamped, 'tracking_error', RELIABLE)
-        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self._cmd_pub = self.publisher(TwistStamped if self._stamped else Twist, 'cmd_vel',
+                                       RELIABLE)
+        self._steer_pub = self.publisher(Vector3Stamped, 'steering_rate', RELIABLE)
+        self._error_pub = self.publisher(Vector3Stamped, 'tracking_error', RELIABLE)
+        self._pose = PoseInput(self, params, self._time, map_frame=self._frame)
         self.create_subscription(Path, 'plan', self._on_plan, RELIABLE)
-        self._timer = self.create_timer(self._dt, self._tick)
+        self._timer = self.timer(self._dt, self._tick)
         self.get_logger().info(
             f'controller: {tracking["kind"]}, v_d={tracking["v_d"]:g} m/s, {rate:g} Hz, '
             f'l={self._car.wheelbase:g} m, phi_max={self._car.phi_max:.4f} rad')
-
-    def _on_odom(self, msg: Odometry) -> None:
-        try:
-            convert.check_frame(msg.header, self._frame, 'odometry')
-            x, y, yaw, _, _ = convert.odom_from_msg(msg)
-        except ValueError as error:
-            self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
-            return
-        self._odom = (x, y, yaw, self._time.of(msg.header, 'odometry'))
 
     def _on_plan(self, msg: Path) -> None:
         try:
@@ -155,7 +151,7 @@ class ControllerNode(Node):
         except ValueError as error:
             self.get_logger().error(f'ignoring plan: {error}', throttle_duration_sec=2.0)
             return
-        self._plan_time = self._time.of(msg.header, 'plan')
+        self._plan_time = self._time.now()  # its arrival: a plan is live while it keeps coming
         if self._plan is not None and np.array_equal(poses, self._plan):
             return  # the same plan again: keep the projection where it is
         self._plan = poses
@@ -168,11 +164,16 @@ class ControllerNode(Node):
             self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
                                       'stopping until new odometry and a new plan')
             self._odom, self._plan, self._plan_time = None, None, -math.inf
+            self._pose.reset()
             self._stopped_at = now
+        self._odom = self._pose.pose()
         if self._odom is None or now - self._odom[3] > self._odom_timeout:
             if self._odom is not None:
                 self.get_logger().warning('odometry is stale: stopping',
                                           throttle_duration_sec=2.0)
+            elif self._pose.why_not:
+                self.get_logger().info(f'no pose ({self._pose.why_not}): standing still',
+                                       throttle_duration_sec=10.0)
             self.stop()
             return
         if self._plan is None or len(self._plan) == 0 or now - self._plan_time > \
@@ -230,9 +231,15 @@ class ControllerNode(Node):
         else:
             self._cmd_pub.publish(twist)
 
+    def deactivate(self) -> None:
+        """Stop the robot: a zero Twist, the steering and the additive states reset."""
+        self._publish_cmd(0.0, 0.0)
+        self._stopped = False
+        self.stop()
+
     def shutdown(self) -> None:
         """Publish the final zero Twist (for 0.2 s, every 20 ms) and wait for the acks."""
-        if not self.context.ok():
+        if not self.context.ok() or self._cmd_pub is None or not self.active:
             return
         for _ in range(10):
             self._publish_cmd(0.0, 0.0)

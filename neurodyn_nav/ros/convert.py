@@ -21,6 +21,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Everything else: reliable, volatile, keep-last 10.
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Sensor data (scan): best effort, keep-last 5, as rclpy's qos_profile_sensor_data (a reliable
+#: subscriber, such as a recorder's, would not match; a best-effort one matches both kinds)
+SENSOR = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 #: Planner states (PlanStatus.state) and the diagnostic level each is reported with.
 _LEVELS = {

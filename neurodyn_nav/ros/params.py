@@ -9,6 +9,7 @@ reason). Parameters that the node cannot change while it runs are ``read_only``;
 parameters with a fixed set of values are checked by an on-set callback.
 """
 
+from dataclasses import fields
 import math
 
 from neurodyn_nav.core.config import RENAMED
@@ -74,6 +75,10 @@ class ParameterSet:
                 descriptor.additional_constraints = 'one of: ' + ', '.join(choices)
         if choices:
             self._choices[name] = tuple(choices)
+        if self._node.has_parameter(name):  # configured again after a cleanup: keep its value
+            if on_change is not None:
+                self._runtime[name] = on_change
+            return self._node.get_parameter(name).value
         try:
             self._node.declare_parameter(name, default, descriptor)
         except ParameterException as error:
@@ -123,6 +128,30 @@ def declare_car(params: ParameterSet) -> dict:
     }
 
 
+def declare_footprint(params: ParameterSet):
+    """
+    Declare ``footprint`` (Nav2's string ``[[x, y], ...]``) and ``footprint_padding`` [m].
+
+    :returns: the padded :class:`~neurodyn_nav.core.footprint.Footprint`, or None for ``''``
+        (the robot is its reference point, with ``robot_radius``).
+    :raises ParameterError: for a footprint that is not a valid rectangle about the rear axle.
+    """
+    from neurodyn_nav.core.footprint import Footprint
+
+    text = params.declare(
+        'footprint', '', "the car's rectangle in base_link, Nav2's [[x, y], ...] (x forward "
+        "from the rear axle): collisions and clearance use it; '' for a round robot of "
+        'robot_radius')
+    padding = params.declare('footprint_padding', 0.0, 'the footprint grown by this on every '
+                             'side [m]', low=0.0, high=BIG)
+    if not text.strip():
+        return None
+    try:
+        return Footprint.from_string(text).padded(padding)
+    except ValueError as error:
+        raise ParameterError(f'footprint {text!r}: {error}') from None
+
+
 #: Descriptions of the planner's model parameters (FieldParams fields by their ROS name); a
 #: field with none here is declared with a generic one (docs/planner.md describes them all).
 FIELD_DESCRIPTIONS = {
@@ -164,9 +193,53 @@ def declare_field(params: ParameterSet) -> dict:
     return out
 
 
+def declare_dataclass(params: ParameterSet, cls, descriptions: dict, *, prefix: str = '') -> dict:
+    """
+    Declare one read-only parameter per field of dataclass ``cls``; return ``{field: value}``.
+
+    Generated from the dataclass: its defaults are the only ones, ``descriptions`` gives each
+    field's text (with its unit), the ranges are wide and the dataclass's ``validate()`` is the
+    check (the caller turns its ValueError into a ParameterError). ``prefix`` is put before
+    each name (``scan_`` for ScanParams' ``rate``: ``scan_rate``).
+    """
+    out = {}
+    for item in fields(cls):
+        default = item.default
+        low, high = (0, 1_000_000) if isinstance(default, int) else (-BIG, BIG)
+        if isinstance(default, float):
+            low, high = float(low), float(high)
+        name = item.name if item.name.startswith(prefix) else prefix + item.name
+        out[item.name] = params.declare(name, default, descriptions[item.name], low=low,
+                                        high=high)
+    return out
+
+
+#: The simulated lidar's parameters (ScanParams fields; declared with the prefix ``scan_``).
+SCAN_DESCRIPTIONS = {
+    'range_min': 'closer returns read -inf (REP 117) [m]',
+    'range_max': 'no return within it reads +inf [m]',
+    'angle_min': 'first beam, from the heading, counter-clockwise [rad]',
+    'angle_max': 'last beam [rad]',
+    'beams': 'readings per scan',
+    'noise_std': 'Gaussian range noise [m]',
+    'rate': 'scans per second [Hz]',
+}
+#: The obstacle layer of the laser scan (ObstacleLayerParams fields: Nav2's names).
+LAYER_DESCRIPTIONS = {
+    'obstacle_max_range': 'readings up to this mark the cell they end in [m]',
+    'obstacle_min_range': 'readings below this do not mark [m]',
+    'raytrace_max_range': 'rays clear the cells they pass through up to this [m]',
+    'raytrace_min_range': 'cells entered closer than this are not cleared [m]',
+    'marking': 'readings mark obstacles',
+    'clearing': 'rays clear obstacles they pass through (never a map or obstacles-layer cell)',
+    'inf_is_valid': '+inf (no return) clears up to raytrace_max_range',
+}
+
+
 #: Executable of each node, and the node's name (its section in the parameter file).
 NODES = {'planner': 'neural_field_planner', 'controller': 'tracking_controller',
-         'simulator': 'robot_simulator', 'scenario': 'scenario_driver'}
+         'simulator': 'robot_simulator', 'scenario': 'scenario_driver',
+         'manager': 'lifecycle_manager'}
 
 #: Parameters multiplied by the speed factor (rates) and divided by it (timeouts), per node.
 _FASTER = {
@@ -269,7 +342,9 @@ def ros_args(overrides: dict) -> list:
     """Return ``-p name:=value`` arguments for a dict of overrides (floats written as floats)."""
     args = []
     for name, value in overrides.items():
-        if isinstance(value, bool):
+        if isinstance(value, (list, tuple)):
+            text = '[' + ', '.join(str(v) for v in value) + ']'
+        elif isinstance(value, bool):
             text = 'true' if value else 'false'
         elif isinstance(value, float):
             text = repr(value)

@@ -2,7 +2,10 @@
 ``planner``: the neural field planner node (``neural_field_planner``), a thin core wrapper.
 
 Subscribes ``map`` and ``obstacles`` (nav_msgs/OccupancyGrid, transient-local), ``goal_pose``
-(geometry_msgs/PoseStamped) and ``odom`` (nav_msgs/Odometry); publishes ``command_pose``
+(geometry_msgs/PoseStamped), ``odom`` (nav_msgs/Odometry, in ``map`` or in ``odom_frame``
+corrected by ``pose_topic``: :mod:`neurodyn_nav.ros.pose_input`) and ``scan``
+(sensor_msgs/LaserScan: Nav2's obstacle layer, :class:`neurodyn_nav.core.sensing.ScanLayer`,
+ORed into the world); publishes ``command_pose``
 (geometry_msgs/PoseStamped, eqn 7's next command location), ``plan`` (nav_msgs/Path, the rollout
 ahead; empty when the robot must not move), ``activity`` (nav_msgs/OccupancyGrid, the landscape)
 and ``planner_status`` (diagnostic_msgs/DiagnosticArray: the status message is the planner
@@ -17,19 +20,23 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Path
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as core
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
+from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer
 from neurodyn_nav.core.world import MapError, occupied_cells
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.clock import age_reason, NodeTime
-from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
+from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
-from neurodyn_nav.ros.params import BIG, declare_field, ParameterError, ParameterSet
+from neurodyn_nav.ros.params import (BIG, declare_dataclass, declare_field, declare_footprint,
+                                     LAYER_DESCRIPTIONS, ParameterError)
+from neurodyn_nav.ros.pose_input import PoseInput
 from neurodyn_nav.ros.spin import spin_node
-from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool, Empty
 
 
@@ -45,13 +52,16 @@ def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-class PlannerNode(Node):
+class PlannerNode(ManagedNode):
     """The neural field planner: messages in, :class:`Planner` cycles, plan and status out."""
 
     def __init__(self, **kwargs) -> None:
-        """Declare the parameters, build the core planner, subscribe and start the cycle."""
+        """Create the managed node; ``autostart`` configures and activates it at once."""
         super().__init__('neural_field_planner', **kwargs)
-        params = ParameterSet(self)
+
+    def configure(self) -> None:
+        """Read the parameters, build the core planner, publish and subscribe."""
+        params = self.params
         model = declare_field(params)
         defaults = packaged_params().run_options  # the one source the runner uses too
         robot_radius = params.declare(
@@ -115,6 +125,14 @@ class PlannerNode(Node):
             params.declare('movement_time_allowance', defaults.movement_time_allowance,
                            '... within this long, or it backs up 1 m and the plan restarts '
                            'where it stands (docs/closed_loop.md) [s]', low=1e-3, high=BIG))
+        footprint = declare_footprint(params)
+        if footprint is not None:
+            # the field plans the reference point: an obstacle is inflated by the radius the
+            # rectangle sweeps about it, at any heading (docs/ros.md, "Footprint")
+            robot_radius = footprint.circumscribed_radius
+            self.get_logger().info(f'footprint {footprint.length:g} x {footprint.width:g} m: '
+                                   f'obstacles inflated by {robot_radius:.3f} m (its '
+                                   'circumscribed radius about the rear axle)')
         try:
             self._progress = loop.ProgressChecker(progress)
             field_params = FieldParams(**model).validate()
@@ -128,7 +146,7 @@ class PlannerNode(Node):
         self._hardware_id = hardware_id or self.get_namespace().strip('/') or 'robot'
         self._goal_log = StreamLog(self.get_logger(), self._time.now)
         self._layer_log = StreamLog(self.get_logger(), self._time.now)
-        self._odom = None  # (x, y, yaw, node time of the pose [s])
+        self._odom = None  # the newest map-frame pose (x, y, yaw, its time [s])
         self._backup = None  # loop.BackUp while recovering
         self._recoveries = 0
         self._pending_goal = None  # a goal received before the first map
@@ -138,23 +156,38 @@ class PlannerNode(Node):
         self._last_command = None
         self._cycles = 0
         self._problem = ''  # the reason of the last rejected message, reported in the status
-        self._command_pub = self.create_publisher(PoseStamped, 'command_pose', RELIABLE)
-        self._plan_pub = self.create_publisher(Path, 'plan', RELIABLE)
-        self._activity_pub = self.create_publisher(OccupancyGrid, 'activity', LATCHED)
-        self._status_pub = self.create_publisher(DiagnosticArray, 'planner_status', RELIABLE)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self._command_pub = self.publisher(PoseStamped, 'command_pose', RELIABLE)
+        self._plan_pub = self.publisher(Path, 'plan', RELIABLE)
+        self._activity_pub = self.publisher(OccupancyGrid, 'activity', LATCHED)
+        self._status_pub = self.publisher(DiagnosticArray, 'planner_status', RELIABLE)
+        self._diagnostics_pub = self.publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self._collided = None  # the last collision flag of the simulator (edge: a new collision)
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
-        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self._pose = PoseInput(self, params, self._time, map_frame=self._frame,
+                               check=self._off_map)
+        scan_topic = params.declare(
+            'scan_topic', 'scan', 'sensor_msgs/LaserScan whose hits mark obstacles and whose '
+            "rays clear them (Nav2's obstacle layer; '' for none)")
+        self._base_frame = params.declare(
+            'base_frame', 'base_link', "the robot's frame: the scan's frame (the sensor at the "
+            'reference point; there is no tf here)')
+        try:
+            self._layer_params = ObstacleLayerParams(**declare_dataclass(
+                params, ObstacleLayerParams, LAYER_DESCRIPTIONS)).validate()
+        except ValueError as error:
+            raise ParameterError(f'obstacle layer: {error}') from None
+        self._scan_layer = None  # core ScanLayer over the map's geometry
+        if scan_topic:
+            self.create_subscription(LaserScan, scan_topic, self._on_scan, SENSOR)
         self.create_subscription(Empty, 'cancel_goal', self._on_cancel, RELIABLE)
         self.create_subscription(Bool, 'collision', self._on_collision, LATCHED)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  RELIABLE)
-        self._timer = self.create_timer(1.0 / rate, self._cycle)
-        self._spread_timer = self.create_timer(SLICE_POLL, self._spread)
-        self._spread_timer.cancel()  # runs only while the activity spreads (decision 20)
+        self._timer = self.timer(1.0 / rate, self._cycle)
+        # runs only while the activity spreads (decision 20), and the node is active
+        self._spread_timer = self.create_timer(SLICE_POLL, self._spread, autostart=False)
         self._spread_began = self._spread_busy = 0.0
         self.get_logger().info(
             f'planner: {field_params.n_theta} headings, A={field_params.A:g}, '
@@ -241,6 +274,51 @@ class PlannerNode(Node):
         self.get_logger().info('goal cancelled: the robot stops until a new goal')
         self._cycle()
 
+    def _on_scan(self, msg: LaserScan) -> None:
+        """Mark and clear the cells of a laser scan (the sensed layer of the planner's world)."""
+        world = self._planner.world
+        if world is None:
+            return
+        log = self.get_logger()
+        frame = msg.header.frame_id.lstrip('/')
+        if frame and frame != self._base_frame.lstrip('/'):
+            self._problem = (f"scan: in frame '{frame}', expected '{self._base_frame}' (the "
+                             'sensor at the reference point: there is no tf here)')
+            log.error(f'ignoring {self._problem}', throttle_duration_sec=5.0)
+            return
+        pose = self._pose.pose_at(self._time.of(msg.header, 'scan'))
+        if pose is None:
+            log.debug('scan: no robot pose at its stamp yet')
+            return
+        if self._scan_layer is None or self._scan_layer.geometry != world.geometry:
+            self._scan_layer = ScanLayer(world.geometry, self._layer_params)
+        try:
+            summary = self._scan_layer.update(
+                msg.ranges, msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max,
+                pose, angle_max=msg.angle_max)
+        except ValueError as error:
+            self._problem = f'scan: {error}'
+            log.error(f'ignoring scan: {error}; keeping the sensed layer',
+                      throttle_duration_sec=5.0)
+            return
+        if summary.skipped:
+            faults = ', '.join(f'{n} {why}' for why, n in summary.faults.items())
+            log.warning(f'scan: {summary.skipped} of {len(msg.ranges)} readings skipped '
+                        f'({faults})', throttle_duration_sec=10.0)
+        if summary.changed:
+            blocked = self._planner.set_sensed(self._scan_layer.mask)
+            if blocked:
+                log.error(f'{core.GOAL_BLOCKED} (the scan): the robot stops until it clears or '
+                          'a new goal comes', throttle_duration_sec=5.0)
+            self._cycle()  # the change takes effect now (decision 21)
+
+    def _off_map(self, x: float, y: float) -> str:
+        """Return why a localization pose at (x, y) [m] cannot be used, or ''."""
+        world = self._planner.world
+        if world is not None and world.geometry.cell_of(x, y) is None:
+            return f'the pose ({x:.2f}, {y:.2f}) is off the map'
+        return ''
+
     def _on_collision(self, msg: Bool) -> None:
         flag, before = bool(msg.data), self._collided
         self._collided = flag
@@ -261,16 +339,6 @@ class PlannerNode(Node):
         self._planner.placed()
         self._backup = None
         self._progress.reset()
-
-    def _on_odom(self, msg: Odometry) -> None:
-        try:
-            convert.check_frame(msg.header, self._frame, 'odometry')
-            x, y, yaw, _, _ = convert.odom_from_msg(msg)
-        except ValueError as error:
-            self._problem = f'odometry: {error}'
-            self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
-            return
-        self._odom = (x, y, yaw, self._time.of(msg.header, 'odometry'))
 
     # ------------------------------------------------------------------------------- cycle
     def _spread(self) -> None:
@@ -296,8 +364,21 @@ class PlannerNode(Node):
             self._spread_timer.cancel()
             self._cycle(spread=False)  # publish at once
 
+    def deactivate(self) -> None:
+        """Stop the robot: an empty plan, and no spreading until active again."""
+        self._spread_timer.cancel()
+        self._plan_pub.publish(convert.path_to_msg((), frame_id=self._frame,
+                                                   stamp=self.get_clock().now().to_msg()))
+
+    def activate(self) -> None:
+        """Run a cycle at once: the inputs taken while inactive take effect."""
+        self._last_state = None
+        self._cycle()
+
     def _cycle(self, spread=True) -> None:
         """One planner cycle: odometry in, the core's cycle, plan and command out."""
+        if not self.active:
+            return  # the inputs are kept; the cycles begin with activate
         self._cycles += 1
         now = self._time.now()
         back = self._time.jumped_back()
@@ -305,10 +386,12 @@ class PlannerNode(Node):
             self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
                                       'waiting for new odometry; the progress check restarts')
             self._odom, self._backup = None, None
+            self._pose.reset()
             self._progress.reset()
             self._last_status_time = -math.inf
+        self._odom = self._pose.pose() or self._odom
         age = None if self._odom is None else now - self._odom[3]
-        fresh = age is not None and age <= self._odom_timeout
+        fresh = age is not None and age <= self._odom_timeout and not self._pose.why_not
         pose_problem = None
         if fresh and self._planner.field is not None:
             try:
@@ -321,8 +404,8 @@ class PlannerNode(Node):
         if not fresh and status.state in (core.PLANNING, core.REACHED, core.UNREACHABLE,
                                           core.WAITING_FOR_ACTIVITY):
             if pose_problem is None:
-                pose_problem = 'no odometry yet' if self._odom is None else \
-                    age_reason('odometry', age, self._odom_timeout, 'odom_timeout')
+                pose_problem = self._pose.why_not or age_reason(
+                    'odometry', age, self._odom_timeout, 'odom_timeout')
             status = core.PlanStatus(core.WAITING_FOR_POSE, ms_per_update=status.ms_per_update,
                                      iterations=status.iterations, reason=pose_problem)
         stamp = self.get_clock().now().to_msg()

@@ -26,7 +26,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from nav_msgs.msg import OccupancyGrid, Odometry
+from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as states
 from neurodyn_nav.core.config import packaged_params
@@ -36,6 +36,7 @@ from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+from neurodyn_nav.ros.pose_input import PoseInput
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -107,7 +108,8 @@ class ScenarioDriver(Node):
         self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', RELIABLE)
         self._initial_pub = self.create_publisher(PoseWithCovarianceStamped, 'initialpose',
                                                   RELIABLE)
-        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self._pose = PoseInput(self, params, self._time, map_frame=self._frame,
+                               on_pose=self._on_pose)
         self.create_subscription(DiagnosticArray, 'planner_status', self._on_status, RELIABLE)
         self.create_subscription(Bool, 'collision', self._on_collision, LATCHED)
         self._map_pub.publish(self._map_msg)
@@ -173,12 +175,9 @@ class ScenarioDriver(Node):
         if msg.data and self._phase == 'running':
             self._collision_reported = True
 
-    def _on_odom(self, msg: Odometry) -> None:
-        try:
-            x, y, yaw, _, _ = convert.odom_from_msg(msg)
-        except ValueError as error:
-            self.get_logger().error(f'ignoring odometry: {error}', throttle_duration_sec=2.0)
-            return
+    def _on_pose(self, pose) -> None:
+        """Take a map-frame pose of the robot (odometry, corrected by localization in odom)."""
+        x, y, yaw, _ = pose
         previous, self._odom = self._odom, (x, y, yaw)
         self._odom_time = self._time.now()
         if self._phase != 'running':

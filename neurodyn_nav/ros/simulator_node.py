@@ -3,8 +3,18 @@
 
 Subscribes ``cmd_vel`` (geometry_msgs/Twist), ``map`` and ``obstacles`` (nav_msgs/OccupancyGrid,
 transient-local) and ``initialpose`` (geometry_msgs/PoseWithCovarianceStamped); publishes
-``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``) and ``collision`` (std_msgs/Bool: true
-from the moment the robot entered an obstacle cell until it is placed anew).
+``odom`` (nav_msgs/Odometry, ``frame_id`` -> ``base_link``) and ``collision`` (std_msgs/Bool:
+true from the moment the robot entered an obstacle cell until it is placed anew).
+
+Odometry in ``map`` (the default) is the truth. In ``odom`` (``frame_id: odom``), as a real base
+publishes it, the odom frame starts at ``odom_offset_*`` in ``map`` and the odometry drifts
+(:class:`neurodyn_nav.core.pose.OdometryDrift`: ``odom_drift_scale``, ``odom_drift_yaw``);
+``localization_rate`` then publishes the true map pose on ``localization_topic``
+(``amcl_pose``), stamped with its tick, as a localizer would. ``publish_scan``: a simulated lidar
+(:func:`neurodyn_nav.core.sensing.simulate_scan`, ``scan_*`` parameters) reads the world the
+simulator holds (map and obstacle layer) and publishes sensor_msgs/LaserScan on ``scan``.
+``footprint`` (Nav2's string): the collision test covers the car's rectangle
+(:class:`neurodyn_nav.core.footprint.Footprint`), not only its reference point.
 
 Twist to the car's inputs (the core's conversion, :mod:`neurodyn_nav.core.robot`):
 ``u1 = linear.x``; the commanded steering angle is ``phi_c = atan(l angular.z / linear.x)``
@@ -28,6 +38,7 @@ import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
+from neurodyn_nav.core.pose import compose, inverse, OdometryDrift
 from neurodyn_nav.core.robot import (
     CarParams,
     CarState,
@@ -35,17 +46,21 @@ from neurodyn_nav.core.robot import (
     steering_rate_towards,
     step,
 )
+from neurodyn_nav.core.sensing import ScanParams, simulate_scan
 from neurodyn_nav.core.world import MapError, OccupancyMap, occupied_cells, World
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.clock import NodeTime, steady_clock
-from neurodyn_nav.ros.convert import LATCHED, RELIABLE
+from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
+from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
-from neurodyn_nav.ros.params import BIG, declare_car, ParameterError, ParameterSet
+from neurodyn_nav.ros.params import (BIG, declare_car, declare_dataclass, declare_footprint,
+                                     ParameterError, SCAN_DESCRIPTIONS)
 from neurodyn_nav.ros.spin import spin_node
-from rclpy.node import Node
+import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool
 
 
@@ -57,13 +72,16 @@ def _stamp_ns(header) -> int:
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-class SimulatorNode(Node):
+class SimulatorNode(ManagedNode):
     """Kinematic car driven by cmd_vel; publishes odometry and collisions."""
 
     def __init__(self, **kwargs) -> None:
-        """Declare the parameters, place the robot at the start pose and start the clock."""
+        """Create the managed node; ``autostart`` configures and activates it at once."""
         super().__init__('robot_simulator', **kwargs)
-        params = ParameterSet(self)
+
+    def configure(self) -> None:
+        """Read the parameters, place the robot at the start pose, publish and subscribe."""
+        params = self.params
         car = declare_car(params)
         rate = params.declare('rate', 100.0, 'integration and odometry rate [Hz]',
                               low=0.1, high=10000.0)
@@ -71,8 +89,35 @@ class SimulatorNode(Node):
             'cmd_vel_timeout', 0.5, 'cmd_vel older than this is stale: the robot stops [s]',
             low=1e-3, high=BIG, read_only=False,
             on_change=lambda v: setattr(self, '_cmd_timeout', v))
-        self._frame = params.declare('frame_id', 'map', 'frame of the odometry pose')
+        self._map_frame = params.declare('map_frame', 'map', 'frame of map, obstacles, '
+                                         'initialpose and the localization pose (REP 105)')
+        self._frame = params.declare('frame_id', 'map', 'frame of the odometry pose: map (no '
+                                     'drift, the default) or odom (offset and drift below)')
         self._child = params.declare('child_frame_id', 'base_link', 'frame of the robot')
+        offset = tuple(params.declare(f'odom_offset_{axis}', 0.0, f'{what} of the odom frame in '
+                                      f'map at the start [{unit}]', low=-BIG, high=BIG)
+                       for axis, what, unit in (('x', 'x', 'm'), ('y', 'y', 'm'),
+                                                ('yaw', 'yaw', 'rad')))
+        drift = (params.declare('odom_drift_scale', 0.0, 'odometry in odom: relative error of '
+                                'the distance', low=-0.49, high=0.49),
+                 params.declare('odom_drift_yaw', 0.0, 'odometry in odom: heading error per '
+                                'metre [rad/m]', low=-1.0, high=1.0))
+        self._footprint = declare_footprint(params)
+        self._publish_scan = params.declare(
+            'publish_scan', True, 'publish a simulated laser scan (sensor_msgs/LaserScan on '
+            'scan, in child_frame_id at the reference point) of the world it holds')
+        try:
+            self._scan = ScanParams(**declare_dataclass(
+                params, ScanParams, SCAN_DESCRIPTIONS, prefix='scan_')).validate()
+        except ValueError as error:
+            raise ParameterError(f'scan: {error}') from None
+        self._scan_rng = np.random.default_rng(0)  # the same noise every run
+        self._last_scan = -math.inf
+        localization_rate = params.declare(
+            'localization_rate', 0.0, 'publish the true map-frame pose on localization_topic '
+            '(as a localizer would) this often [Hz] (0: never)', low=0.0, high=1000.0)
+        self._localization_topic = params.declare(
+            'localization_topic', 'amcl_pose', 'topic of the localization pose')
         start = (params.declare('start_x', 0.0, 'x before any initialpose [m]', low=-BIG,
                                 high=BIG),
                  params.declare('start_y', 0.0, 'y before any initialpose [m]', low=-BIG,
@@ -91,8 +136,14 @@ class SimulatorNode(Node):
             on_change=lambda v: setattr(self, '_stop_on_collision', v))
         try:
             self._car = CarParams(**car)
+            self._drift = OdometryDrift(*drift)
         except ValueError as error:
             raise ParameterError(str(error)) from None
+        self._offset = offset  # T_map_odom at the start and at each placement
+        self._in_map = self._frame.lstrip('/') == self._map_frame.lstrip('/')
+        self._odom_pose = None  # the odometry pose in frame_id (None: placed, not yet moved)
+        self._localization_period = 1.0 / localization_rate if localization_rate else None
+        self._last_localization = -math.inf
         self._dt = 1.0 / rate  # [s] the longest integration substep
         self._dt_ns = int(round(1e9 / rate))  # [ns] one tick of the simulated clock
         self._sim_ns = 0  # [ns] the simulated time, with publish_clock
@@ -109,23 +160,36 @@ class SimulatorNode(Node):
         self._collided = False
         self._inside = False  # the base point is in an obstacle cell (placed or driven there)
         self._last_collision_publish = -math.inf
-        self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS) \
+        self._clock_pub = self.publisher(Clock, '/clock', CLOCK_QOS) \
             if self._publish_clock else None
-        self._odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
-        self._collision_pub = self.create_publisher(Bool, 'collision', LATCHED)
+        self._odom_pub = self.publisher(Odometry, 'odom', RELIABLE)
+        self._collision_pub = self.publisher(Bool, 'collision', LATCHED)
+        self._scan_pub = self.publisher(LaserScan, 'scan', SENSOR) if self._publish_scan \
+            else None
+        self._localization_pub = self.publisher(
+            PoseWithCovarianceStamped, self._localization_topic, RELIABLE) \
+            if self._localization_period else None
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd, RELIABLE)
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  RELIABLE)
         if self._publish_clock:
-            self._timer = self.create_timer(self._dt / factor, self._tick, clock=steady_clock())
+            self._timer = self.timer(self._dt / factor, self._tick, clock=steady_clock())
         else:
-            self._timer = self.create_timer(self._dt, self._tick)
-        self._publish_collision()
+            self._timer = self.timer(self._dt, self._tick)
         clock = f', publishing /clock at {factor:g} x real time' if self._publish_clock else ''
         self.get_logger().info(f'simulator: {rate:g} Hz, robot at ({start[0]:g}, {start[1]:g}, '
                                f'{start[2]:g}){clock}')
+
+    def activate(self) -> None:
+        """Publish the collision flag; the car is integrated from now on."""
+        self._last_step = None
+        self._publish_collision()
+
+    def deactivate(self) -> None:
+        """Stop the robot: the newest command is dropped."""
+        self._cmd = None
 
     def _stamp(self):
         """Return the node time as a message stamp (the simulated time with publish_clock)."""
@@ -145,7 +209,7 @@ class SimulatorNode(Node):
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
-            convert.check_frame(msg.header, self._frame, 'map')
+            convert.check_frame(msg.header, self._map_frame, 'map')
             data, geometry = convert.grid_from_msg(msg)
             world = World(OccupancyMap(geometry, data), unknown_is_obstacle=False)
             if self._obstacles is not None:
@@ -158,7 +222,7 @@ class SimulatorNode(Node):
 
     def _on_obstacles(self, msg: OccupancyGrid) -> None:
         try:
-            convert.check_frame(msg.header, self._frame, 'obstacles')
+            convert.check_frame(msg.header, self._map_frame, 'obstacles')
             grid = convert.grid_from_msg(msg)
         except (MapError, ValueError) as error:
             self.get_logger().error(f'ignoring obstacles: {error}; keeping the last good layer')
@@ -180,7 +244,7 @@ class SimulatorNode(Node):
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
         try:
-            convert.check_frame(msg.header, self._frame, 'initialpose')
+            convert.check_frame(msg.header, self._map_frame, 'initialpose')
             x, y, yaw = convert.pose_from_msg(msg.pose.pose)
             if yaw is None:
                 raise ValueError('orientation is the all-zero quaternion')
@@ -189,6 +253,7 @@ class SimulatorNode(Node):
                                     'is')
             return
         self._state = CarState(x, y, yaw, 0.0)
+        self._odom_pose = None  # the odom frame starts again at its offset
         self._phi_command = 0.0
         self._cmd = None
         self._collided = False
@@ -198,11 +263,16 @@ class SimulatorNode(Node):
         self._publish_collision()
 
     # ------------------------------------------------------------------------------- motion
-    def _in_obstacle(self, x: float, y: float) -> bool:
-        return self._world is not None and self._world.in_obstacle(x, y)
+    def _in_obstacle(self, x: float, y: float, yaw: float) -> bool:
+        """Return whether the car at (x, y, yaw) touches an obstacle cell or leaves the map."""
+        if self._world is None:
+            return False
+        if self._footprint is None:
+            return self._world.in_obstacle(x, y)
+        return self._footprint.collides(self._world.raw_mask(), self._world.geometry, x, y, yaw)
 
     def _check_inside(self, *, placed: bool) -> None:
-        inside = self._in_obstacle(self._state.x, self._state.y)
+        inside = self._in_obstacle(self._state.x, self._state.y, self._state.yaw)
         if inside and not self._inside:
             where = f'({self._state.x:.2f}, {self._state.y:.2f})'
             off = self._world.geometry.cell_of(self._state.x, self._state.y) is None
@@ -236,9 +306,24 @@ class SimulatorNode(Node):
         elapsed, self._last_step = now - self._last_step, now
         u1 = self._advance(now, elapsed)
         s = self._state
+        stamp = self._stamp()
+        x, y, yaw = self._odometry()
         self._odom_pub.publish(convert.odom_to_msg(
-            s.x, s.y, s.yaw, u1, u1 * math.tan(s.phi) / self._car.wheelbase,
-            frame_id=self._frame, child_frame_id=self._child, stamp=self._stamp()))
+            x, y, yaw, u1, u1 * math.tan(s.phi) / self._car.wheelbase,
+            frame_id=self._frame, child_frame_id=self._child, stamp=stamp))
+        if self._scan_pub is not None and self._world is not None and \
+                not 0.0 <= now - self._last_scan < 1.0 / self._scan.rate - 1e-9:
+            self._last_scan = now
+            self._publish_laser(stamp)
+        if self._localization_period and now - self._last_localization >= \
+                self._localization_period - 1e-9:
+            self._last_localization = now
+            msg = PoseWithCovarianceStamped()
+            msg.header.frame_id = self._map_frame
+            msg.header.stamp = stamp
+            msg.pose.pose = convert.pose_stamped(s.x, s.y, s.yaw, frame_id=self._map_frame,
+                                                 stamp=stamp).pose
+            self._localization_pub.publish(msg)
         if now - self._last_collision_publish >= 1.0:
             self._publish_collision()
 
@@ -266,7 +351,9 @@ class SimulatorNode(Node):
         for _ in range(substeps):
             h = drive / substeps
             u2 = steering_rate_towards(self._phi_command, self._state.phi, h, self._car)
+            before = self._state
             self._state = step(self._state, u1, u2, h, self._car)
+            self._integrate_odometry(before, self._state)
             self._check_inside(placed=False)
             if self._collided and self._stop_on_collision:
                 break
@@ -275,6 +362,37 @@ class SimulatorNode(Node):
             u2 = steering_rate_towards(self._phi_command, self._state.phi, rest, self._car)
             self._state = step(self._state, 0.0, u2, rest, self._car)
         return u1 if self._cmd is not None else 0.0
+
+    def _publish_laser(self, stamp) -> None:
+        """Publish the scan a lidar at the robot's reference point reads of the true world."""
+        s, scan = self._state, self._scan
+        ranges = simulate_scan(self._world.raw_mask(), self._world.geometry, (s.x, s.y, s.yaw),
+                               scan, rng=self._scan_rng)
+        msg = LaserScan()
+        msg.header.frame_id = self._child
+        msg.header.stamp = stamp
+        msg.angle_min, msg.angle_max = float(scan.angle_min), float(scan.angle_max)
+        msg.angle_increment = float(scan.angle_increment)
+        msg.scan_time = float(1.0 / scan.rate)
+        msg.range_min, msg.range_max = float(scan.range_min), float(scan.range_max)
+        msg.ranges = ranges.astype(np.float32).tolist()
+        self._scan_pub.publish(msg)
+
+    def _odometry(self) -> tuple:
+        """Return the odometry pose in ``frame_id``: the truth in map, else drifted in odom."""
+        s = self._state
+        if self._in_map:
+            return s.x, s.y, s.yaw
+        if self._odom_pose is None:  # placed: the odom frame is at its offset in map
+            self._odom_pose = compose(inverse(self._offset), (s.x, s.y, s.yaw))
+        return self._odom_pose
+
+    def _integrate_odometry(self, before: CarState, after: CarState) -> None:
+        if self._in_map:
+            return
+        odom = self._odometry()
+        self._odom_pose = self._drift.advance(odom, (before.x, before.y, before.yaw),
+                                              (after.x, after.y, after.yaw))
 
 
 def main(args=None) -> int:

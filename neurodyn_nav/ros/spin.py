@@ -12,6 +12,7 @@ import signal
 import sys
 
 from neurodyn_nav.ros.clock import NodeTime
+from neurodyn_nav.ros.lifecycle import bring_up
 from neurodyn_nav.ros.params import ParameterError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -86,13 +87,16 @@ def run_main(name: str, make_node, run=None, *, args=None, errors=(ParameterErro
     returns the exit code (by default: spin until Ctrl-C or SIGTERM, then 0). A shutdown of the
     context from elsewhere gives ``stopped_code``. One of ``errors`` (a user error: a parameter
     out of range, a bad bag) stops it with ``NAME: error: REASON`` on stderr and ``error_code``.
-    Last, a node that has a ``shutdown()`` method (the controller: a last zero Twist) gets it
-    called, the node is destroyed (the recorder closes its bag) and rclpy is shut down.
+    A managed node with ``autostart`` is configured and activated first (a failed configure is
+    such a user error). Last, a node that has a ``shutdown()`` method (the controller: a last
+    zero Twist) gets it called, the node is destroyed (the recorder closes its bag) and rclpy
+    is shut down.
     """
     init(args)
     node = None
     try:
         node = make_node()
+        bring_up(node)  # a managed node with autostart: configured and active now
         if run is None:
             spin_until_stopped(node)
             return 0

@@ -1,8 +1,9 @@
 """
 A small launcher: the nodes of one run as processes (launch_ros is not installable here).
 
-:class:`System` starts ``record`` (optional), ``simulator``, ``controller``, ``planner`` and
-``scenario`` (or, to reproduce a run, ``replay`` of its inputs) from the install tree (the
+:class:`System` starts ``record`` (optional), ``simulator``, ``controller``, ``planner`` (managed
+nodes with ``autostart: false``), the lifecycle ``manager`` that brings them up in that order,
+and ``scenario`` (or, to reproduce a run, ``replay`` of its inputs) from the install tree (the
 console scripts ``ros2 run`` would start) with the parameter file and per-node overrides, each
 with DDS kept on this machine, and stops them in order: first the driver (or the replay) and
 the planner, then the controller (its last command is a zero Twist), the simulator, and the
@@ -23,12 +24,15 @@ from neurodyn_nav.bag.common import PARAMETERS_KEY
 from neurodyn_nav.ros.params import merge, node_arguments, NODES, read_params_file
 
 PACKAGE = 'neurodyn_nav'
+#: the managed nodes of a run, in the order the lifecycle manager brings them up
+MANAGED = ('simulator', 'controller', 'planner')
 
 _MODULES = {
     'planner': 'neurodyn_nav.ros.planner_node',
     'controller': 'neurodyn_nav.ros.controller_node',
     'simulator': 'neurodyn_nav.ros.simulator_node',
     'scenario': 'neurodyn_nav.ros.scenario_node',
+    'manager': 'neurodyn_nav.ros.manager',
     'obstacles': 'neurodyn_nav.ros.obstacles',
     'record': 'neurodyn_nav.bag.record',
     'replay': 'neurodyn_nav.bag.replay',
@@ -124,16 +128,22 @@ class System:
         return merge(read_params_file(self.params_file), self.overrides)
 
     def start(self) -> None:
-        """Start the recorder (if any), the three nodes, then the driver (or the replay)."""
+        """Start the recorder (if any), the three nodes, the manager, the driver (or replay)."""
         if self.bag is not None:
             process = self._spawn('record', [
                 '-o', self.bag,
                 '--custom-data', f'{PARAMETERS_KEY}={json.dumps(self.parameters())}'])
             wait_for_log(pathlib.Path(process.log.name), process)
-        for name in ('simulator', 'controller', 'planner'):
-            process = self._spawn(name, node_arguments(NODES[name], self.params_file,
-                                                       self.overrides))
+        managed = merge(self.overrides, {NODES[name]: {'autostart': False}
+                                         for name in MANAGED})
+        for name in MANAGED:
+            process = self._spawn(name, node_arguments(NODES[name], self.params_file, managed))
             wait_for_log(pathlib.Path(process.log.name), process)
+        # the lifecycle manager brings them up in order (configure all, then activate all)
+        names = {'node_names': [NODES[name] for name in MANAGED], 'autostart': True}
+        process = self._spawn('manager', node_arguments(
+            NODES['manager'], self.params_file, merge(self.overrides, {NODES['manager']: names})))
+        wait_for_log(pathlib.Path(process.log.name), process)
         if self.bag is not None:
             time.sleep(0.5)  # the recorder sees the nodes' publishers before the map goes out
         if self.replay is not None:
@@ -192,7 +202,8 @@ class System:
         Ctrl-C meanwhile skips to SIGTERM, so that the recorder still closes its bag.
         """
         codes = {}
-        for name in ('scenario', 'replay', 'planner', 'controller', 'simulator', 'record'):
+        for name in ('scenario', 'replay', 'manager', 'planner', 'controller', 'simulator',
+                     'record'):
             process = self.processes.get(name)
             if process is None:
                 continue
