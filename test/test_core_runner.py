@@ -18,7 +18,10 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from lattice_dijkstra import shortest_path_length  # noqa: E402, I100
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-SCENARIOS = sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
+#: The shipped scenarios the map tells the whole truth of: one with hidden_obstacles needs the
+#: scan (RunOptions.sensing) and is the control case without it (test/test_core_sensing.py).
+SCENARIOS = [path for path in sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
+             if not load_scenario(path).hidden_obstacles]
 
 
 def _length(poses):

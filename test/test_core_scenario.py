@@ -22,6 +22,9 @@ def test_shipped_scenarios_parse():
     assert len(v.events) == 1 and len(v.events[0].add_obstacles) == 13
     assert v.events[0].when.fires(18.5, 15.5, 0) and not v.events[0].when.fires(5, 5, 0)
     assert load_scenario(SCENARIOS / 'house_door_open.yaml').goal.yaw is None
+    hidden = load_scenario(SCENARIOS / 'hidden_boxes.yaml')
+    assert len(hidden.hidden_obstacles) == 3 and hidden.hidden_obstacles[0] == (14, 11, 15.5, 17.5)
+    assert v.hidden_obstacles == () and not hidden.events
 
 
 @pytest.mark.parametrize('extra, message', [
@@ -34,6 +37,9 @@ def test_shipped_scenarios_parse():
     ('headings: 2\n', 'headings'),
     ('robot_radius: -1\n', 'robot_radius'),
     ('colour: red\n', 'unknown field'),
+    ('hidden_obstacles: [[1, 2, 3]]\n', r'hidden_obstacles\[0\]: a box is'),
+    ('hidden_obstacles: {x: 1}\n', 'hidden_obstacles: must be a list'),
+    ('hidden_obstacles: [[1, 2, 3, .inf]]\n', r'hidden_obstacles\[0\]: must be finite'),
 ])
 def test_broken_scenarios_name_file_field_and_fault(tmp_path, extra, message):
     path = tmp_path / 'broken.yaml'

@@ -125,6 +125,7 @@ class Planner:
         self.goal = None        # (x, y, yaw or None)
         self.present = None     # neuron (k, iy, ix)
         self._dynamic = None    # (data int8 [iy, ix], GridGeometry) as last given
+        self._sensed = None     # bool [iy, ix] of the map's shape as last given (set_sensed)
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
         self._cold = False  # a new goal or field whose activity has not reached the robot yet
         #: [cells] at a cusp the present location advances once the robot is this close to it
@@ -173,6 +174,11 @@ class Planner:
             goal = None
         if self._dynamic is not None:
             world.set_layer(*self._dynamic)
+        if self._sensed is not None and self._sensed.shape == world.static_mask.shape and (
+                self.world is None or self.world.geometry == world.geometry):
+            world.set_sensed(self._sensed)
+        else:
+            self._sensed = None  # sensed over another geometry: gone with it
         dropped = self.goal is not None and goal is None
         self.world, self.field, self.goal, self.factor = world, field, goal, factor
         if not same:
@@ -231,6 +237,27 @@ class Planner:
             return False
         self.world.set_layer(data, geometry)
         self._apply_obstacles()
+        return self.goal_blocked
+
+    def set_sensed(self, mask) -> bool:
+        """
+        Replace the sensed layer (a laser scan's: :class:`neurodyn_nav.core.sensing.ScanLayer`).
+
+        ``mask``: bool ``[iy, ix]`` of the map's shape; None or empty clears it. The layer is
+        ORed into the world's obstacles, independent of the map and of :meth:`set_obstacles`;
+        the field is given the new obstacles only when they changed. Returns True when the goal
+        is blocked, as :meth:`set_obstacles`.
+        """
+        if mask is not None and np.size(mask) == 0:
+            mask = None
+        if mask is not None:
+            mask = np.array(mask, dtype=bool)
+        if self.world is None:
+            self._sensed = mask
+            return False
+        if self.world.set_sensed(mask):  # raises MapError on a wrong shape, before any change
+            self._apply_obstacles()
+        self._sensed = mask
         return self.goal_blocked
 
     def set_goal(self, x, y, yaw=None):

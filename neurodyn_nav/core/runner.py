@@ -12,6 +12,11 @@ planner's present location (paper section 1, last paragraph).
 
 The rules of a run (events, step counting, the judge, the progress check) are those of
 :mod:`neurodyn_nav.core.loop`, which the ROS scenario driver uses too; docs/closed_loop.md.
+
+A scenario's ``hidden_obstacles`` are in the true world (collisions are judged on it: the map,
+the events' boxes and the hidden boxes) but not on the planner's map. With
+``RunOptions.sensing`` the closed loop scans the true world (:mod:`neurodyn_nav.core.sensing`)
+and the scan's layer becomes the planner's sensed layer (docs/closed_loop.md, decision 10).
 """
 
 from dataclasses import dataclass
@@ -23,8 +28,9 @@ from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.robot import CarParams, CarState, step
+from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer, ScanParams, simulate_scan
 from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
-from neurodyn_nav.core.world import load_map
+from neurodyn_nav.core.world import load_map, World
 import numpy as np
 
 
@@ -53,6 +59,11 @@ class RunOptions:
     planning_resolution: float = None  # [m] the field's cell (0: the map's own, the paper;
     #                                    None: closed loop the parameter file's, 1.0 = its car's
     #                                    (docs/planner.md, decision 22), else 0)
+    sensing: bool = False        # closed loop: a simulated lidar scans the true world and its
+    #                              layer is the planner's sensed layer (decision 10)
+    scan: ScanParams = None      # the simulated lidar (None: ScanParams())
+    obstacle_layer: ObstacleLayerParams = None  # the scan's marking and clearing rules (None:
+    #                                             ObstacleLayerParams())
 
     def validate(self):
         """Raise ValueError naming the first option out of range."""
@@ -86,6 +97,17 @@ class RunOptions:
                              f'{self.planning_resolution!r}')
         loop.ProgressParams(self.required_movement_radius, self.movement_time_allowance)\
             .validate()
+        if not isinstance(self.sensing, bool):
+            raise ValueError(f'sensing must be true or false, got {self.sensing!r}')
+        if self.sensing and self.tracking == 'none':
+            raise ValueError('sensing needs a closed loop (tracking neural or conventional): '
+                             'the lattice run has no simulated time to scan at')
+        for name, kind in (('scan', ScanParams), ('obstacle_layer', ObstacleLayerParams)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                raise ValueError(f'{name} must be a {kind.__name__} or None, got {value!r}')
+            if value is not None:
+                value.validate()
         return self
 
 
@@ -111,8 +133,14 @@ class Simulation:
     """A scenario's planner (world + field) and its pending events, shared by every mode."""
 
     def __init__(self, scenario, field_params=None, *, horizon=12, xy_goal_tolerance=0.0,
-                 yaw_goal_tolerance=math.pi / 4, robot_radius=None, planning_resolution=None):
-        """Load the scenario's map and set start and goal; raise ValueError on bad input."""
+                 yaw_goal_tolerance=math.pi / 4, robot_radius=None, planning_resolution=None,
+                 scan=None, obstacle_layer=None):
+        """
+        Load the scenario's map and set start and goal; raise ValueError on bad input.
+
+        ``scan`` (ScanParams) turns the simulated lidar on (:meth:`sense`), with the layer rules
+        ``obstacle_layer`` (ObstacleLayerParams, None: the defaults).
+        """
         self.scenario = scenario
         params = field_params or FieldParams()
         params = FieldParams(**{**params.__dict__, 'n_theta': scenario.headings})
@@ -124,12 +152,32 @@ class Simulation:
                                planning_resolution=planning_resolution)
         self.planner.set_map(load_map(scenario.map_path))
         self.world, self.field = self.planner.world, self.planner.field
+        geometry = self.world.geometry
+        self.hidden = np.zeros((geometry.ny, geometry.nx), dtype=bool)
+        for box in scenario.hidden_obstacles:
+            cells = geometry.box_slices(box)
+            if cells is not None:
+                self.hidden[cells] = True
+        #: the true world, in which collisions are judged and the lidar scans: the planner's
+        #: world itself unless there are hidden obstacles or a sensed layer
+        self.truth = self.world
+        if scenario.hidden_obstacles or scan is not None:
+            self.truth = World(self.world.static_map, robot_radius=0.0,
+                               unknown_is_obstacle=self.planner.unknown_is_obstacle)
+            self.truth.set_dynamic(self.hidden)
+        self.scan_params = None if scan is None else scan.validate()
+        self.layer = None if scan is None else ScanLayer(geometry, obstacle_layer)
+        self.rng = np.random.default_rng(0)  # the lidar's noise: a run is reproducible
+        self.sensing = {'scans': 0, 'layer_changes': 0, 'obstacle_changes': 0, 'skipped': 0}
         start = scenario.start
         if not self.world.geometry.cell_of(start.x, start.y):
             raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is off the map')
         if not self.world.is_free(start.x, start.y):
             raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is inside an '
                             'obstacle (after inflation by robot_radius)')
+        if self.truth.in_obstacle(start.x, start.y):
+            raise GoalError(f'{scenario.path}: start ({start.x}, {start.y}) is inside a '
+                            'hidden obstacle')
         goal = scenario.goal
         try:
             self.planner.set_goal(goal.x, goal.y, goal.yaw)
@@ -153,6 +201,8 @@ class Simulation:
             if event.add_obstacles or event.remove_obstacles:
                 if self.planner.set_obstacles(self.events.layer_data(), self.world.geometry):
                     note['error'] = plan_states.GOAL_BLOCKED
+                if self.truth is not self.world:
+                    self.truth.set_dynamic(self.events.layer | self.hidden)
             if event.goal is not None:
                 try:
                     self.planner.set_goal(event.goal.x, event.goal.y, event.goal.yaw)
@@ -162,8 +212,31 @@ class Simulation:
         return [note for _, _, note in fired]
 
     def in_obstacle(self, x, y):
-        """Return True when (x, y) [m] is in an obstacle cell (not inflated) or off the map."""
-        return self.world.in_obstacle(x, y)
+        """Return True when (x, y) [m] is in a true obstacle cell (not inflated) or off the map."""
+        return self.truth.in_obstacle(x, y)
+
+    def sense(self, x, y, yaw):
+        """
+        Scan the true world from the robot's pose (x, y, yaw) [m, rad]; return the ScanSummary.
+
+        The scan goes through the :class:`~neurodyn_nav.core.sensing.ScanLayer` (clear, then
+        mark) and, when the layer changed, to :meth:`Planner.set_sensed`, as a scan topic would
+        in a node. A sensed layer that covers the goal blocks it (the run then ends unreachable).
+        """
+        scan = self.scan_params
+        ranges = simulate_scan(self.truth.raw_mask(), self.world.geometry, (x, y, yaw), scan,
+                               rng=self.rng)
+        summary = self.layer.update(ranges, scan.angle_min, scan.angle_increment,
+                                    scan.range_min, scan.range_max, (x, y, yaw))
+        self.sensing['scans'] += 1
+        self.sensing['skipped'] += summary.skipped
+        if summary.changed:
+            self.sensing['layer_changes'] += 1
+            before = self.world.raw_mask()
+            self.planner.set_sensed(self.layer.mask)
+            self.sensing['obstacle_changes'] += int(
+                not np.array_equal(before, self.world.raw_mask()))
+        return summary
 
 
 def run(scenario, *, field_params=None, options=None, tracking_params=None, car_params=None):
@@ -181,9 +254,11 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
         from neurodyn_nav.core.config import packaged_params
         resolution = 0.0 if options.tracking == 'none' else \
             packaged_params().run_options.planning_resolution
+    scan = (options.scan or ScanParams()) if options.sensing else None
     sim = Simulation(scenario, field_params, horizon=options.horizon, xy_goal_tolerance=tolerance,
                      yaw_goal_tolerance=options.yaw_goal_tolerance,
-                     robot_radius=clearance(scenario, options), planning_resolution=resolution)
+                     robot_radius=clearance(scenario, options), planning_resolution=resolution,
+                     scan=scan, obstacle_layer=options.obstacle_layer)
     if options.tracking == 'none':
         result = _run_lattice(sim, options)
     else:
@@ -202,6 +277,13 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
                     'neurons': int(field.shape[0] * field.shape[1] * field.shape[2]),
                     'log_domain': field.params.log_domain},
     })
+    if scenario.hidden_obstacles:
+        result['hidden_obstacles'] = [list(box) for box in scenario.hidden_obstacles]
+    if sim.layer is not None:
+        found = sim.hidden & sim.layer.mask
+        result['sensing'] = dict(sim.sensing, sensed_cells=int(sim.layer.mask.sum()),
+                                 hidden_cells=int(sim.hidden.sum()),
+                                 hidden_cells_sensed=int(found.sum()))
     result['_sim'] = sim
     return result
 
@@ -271,6 +353,9 @@ def _run_tracking(sim, options, tracking_params, car_params):
     planner is :attr:`~neurodyn_nav.core.planner.Planner.hunting`, decision 8), the
     recovery backs the car up by 1 m (:class:`neurodyn_nav.core.loop.BackUp`, a straight plan
     the controller drives) and replans from where it stands (docs/closed_loop.md, decision 4).
+    With sensing, every ``1 / scan.rate`` [s] of simulated time, before the planner's cycle, the
+    lidar scans the true world from the car's pose (:meth:`Simulation.sense`); the judge rules
+    on the true world.
     """
     car = car_params or CarParams()
     params = tracking_params or TrackingParams()
@@ -284,12 +369,16 @@ def _run_tracking(sim, options, tracking_params, car_params):
     poses, trajectory, commands, errors = [], [[0.0, state.x, state.y, state.yaw]], [], []
     collided = reached = unreachable = False
     t, next_cycle, travelled, cycles, recoveries = 0.0, 0.0, 0.0, 0, 0
+    next_scan = 0.0  # [s] with sensing
     backup = None  # loop.BackUp while recovering
     limit = _max_updates(sim, options)
     max_time = options.max_time or (limit * options.cycle_period / options.cycle_updates)
     scenario_limit = sim.scenario.max_steps or options.max_steps
     while t < max_time and field.iterations < limit and \
             not loop.timed_out(sim.counter.steps, scenario_limit, t, None):
+        if sim.layer is not None and t >= next_scan - 1e-9:
+            next_scan += 1.0 / sim.scan_params.rate
+            sim.sense(state.x, state.y, state.yaw)
         if t >= next_cycle - 1e-9:
             next_cycle += options.cycle_period
             cycles += 1
@@ -331,7 +420,7 @@ def _run_tracking(sim, options, tracking_params, car_params):
         commands.append([travelled, command.u1, command.u2_raw, command.u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
         sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
-        if loop.judge(sim.world, state.x, state.y, state.yaw, None) == loop.COLLIDED:
+        if loop.judge(sim.truth, state.x, state.y, state.yaw, None) == loop.COLLIDED:
             collided = True
             break
     if poses:

@@ -11,6 +11,8 @@ The format (a contract other tools rely on; docs/scenarios.md)::
     start: {x: 5.0, y: 5.0, yaw: 1.5708}  # map frame: metres, radians (REP 103)
     goal: {x: 40.0, y: 25.0, yaw: 0.0}    # yaw may be left out: any heading will do
     max_steps: 2000                       # optional
+    hidden_obstacles: [[x0, y0, x1, y1]]  # optional: boxes [m] in the true world, not on the
+                                          # map (they count for collisions; a scan finds them)
     events:                               # optional
       - when: {near: {x: 15.0, y: 22.0}, within: 1.0}   # or {after_steps: 40}
         add_obstacles: [[x0, y0, x1, y1]]              # boxes, metres, cells inclusive
@@ -76,6 +78,7 @@ class Scenario:
     robot_radius: float = None  # [m] None: not given (the parameter file's clearance)
     max_steps: int = None
     events: tuple = field(default_factory=tuple)
+    hidden_obstacles: tuple = ()  # boxes (x0, y0, x1, y1) [m] of the true world, not on the map
 
 
 def _number(value, where):
@@ -154,7 +157,8 @@ def load_scenario(path):
         spec = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise ScenarioError(f'{path}: not valid YAML: {error}') from None
-    allowed = ('name', 'map', 'headings', 'robot_radius', 'start', 'goal', 'max_steps', 'events')
+    allowed = ('name', 'map', 'headings', 'robot_radius', 'start', 'goal', 'max_steps', 'events',
+               'hidden_obstacles')
     try:
         spec = _mapping(spec, 'scenario', allowed)
         for key in ('map', 'start', 'goal'):
@@ -180,11 +184,14 @@ def load_scenario(path):
         events = spec.get('events', []) or []
         if not isinstance(events, list):
             raise ScenarioError(f'events: must be a list, got {events!r}')
+        hidden = spec.get('hidden_obstacles', [])
+        hidden = _boxes([] if hidden is None else hidden, 'hidden_obstacles')
         return Scenario(
             name=str(spec.get('name', path.stem)), path=path, map_path=map_path,
             start=_pose(spec['start'], 'start', yaw_required=True),
             goal=_pose(spec['goal'], 'goal'), headings=headings, robot_radius=radius,
             max_steps=max_steps,
-            events=tuple(_event(e, f'events[{i}]') for i, e in enumerate(events)))
+            events=tuple(_event(e, f'events[{i}]') for i, e in enumerate(events)),
+            hidden_obstacles=hidden)
     except ScenarioError as error:
         raise ScenarioError(f'{path}: {error}') from None

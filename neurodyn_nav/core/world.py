@@ -299,10 +299,13 @@ def save_map(yaml_path, occupancy_map, *, image_name=None):
 
 class World:
     """
-    The planner's world: a static map plus a dynamic obstacle layer, inflated.
+    The planner's world: a static map plus a dynamic obstacle layer and a sensed one, inflated.
 
-    ``occupied = inflate((static and not removed) or added, robot_radius)``. Boxes added or removed
-    while running change the layers, never the static map itself, so a removal can be undone.
+    ``occupied = inflate((static and not removed) or added or sensed, robot_radius)``. Boxes added
+    or removed while running change the layers, never the static map itself, so a removal can be
+    undone. The sensed layer (a laser scan's, :mod:`neurodyn_nav.core.sensing`) is independent of
+    both: only :meth:`set_sensed` changes it, and clearing it never removes a static or a dynamic
+    cell (Nav2 combines its layers by maximum).
     """
 
     def __init__(self, static_map, *, robot_radius=0.0, unknown_is_obstacle=True):
@@ -316,6 +319,7 @@ class World:
         shape = self._static.shape
         self._added = np.zeros(shape, dtype=bool)
         self._removed = np.zeros(shape, dtype=bool)
+        self._sensed = np.zeros(shape, dtype=bool)
         self._occupied = self._raw = None
 
     @property
@@ -328,10 +332,15 @@ class World:
         """Cells of the dynamic layer (not inflated)."""
         return self._added
 
+    @property
+    def sensed_mask(self):
+        """Cells of the sensed layer (not inflated)."""
+        return self._sensed
+
     def raw_mask(self):
-        """Obstacle cells before inflation: ``(static and not removed) or added``."""
+        """Obstacle cells before inflation: ``(static and not removed) or added or sensed``."""
         if self._raw is None:
-            self._raw = (self._static & ~self._removed) | self._added
+            self._raw = (self._static & ~self._removed) | self._added | self._sensed
         return self._raw
 
     def occupied(self):
@@ -352,7 +361,7 @@ class World:
         return int(self._added[cells].size)
 
     def remove_box(self, box):
-        """Clear the cells of box [x0, y0, x1, y1] (m) in both layers; return the cell count."""
+        """Clear box [x0, y0, x1, y1] (m) in the static and dynamic layers; return cell count."""
         cells = self.geometry.box_slices(box)
         if cells is None:
             return 0
@@ -369,6 +378,29 @@ class World:
         self._added = mask.copy()
         self._removed[:] = False
         self._occupied = self._raw = None
+
+    def set_sensed(self, mask) -> bool:
+        """
+        Replace the sensed layer with a bool mask ``[iy, ix]`` of the map's shape.
+
+        None or an empty mask clears it. Returns True when the world's obstacle cells
+        (:meth:`raw_mask`) changed: a sensed cell over a static or dynamic one changes nothing,
+        and the inflated cells are then kept (a caller can skip re-planning).
+        """
+        if mask is None or np.size(mask) == 0:
+            mask = np.zeros(self._static.shape, dtype=bool)
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._static.shape:
+            raise MapError(f'sensed layer has shape {mask.shape}, expected {self._static.shape}')
+        if np.array_equal(mask, self._sensed):
+            return False
+        before = self.raw_mask()
+        self._sensed = mask.copy()
+        self._raw = (self._static & ~self._removed) | self._added | self._sensed
+        if np.array_equal(self._raw, before):
+            return False
+        self._occupied = None
+        return True
 
     def set_layer(self, data, geometry):
         """
