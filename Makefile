@@ -56,11 +56,12 @@ figures: build
 	mkdir -p docs/figures
 	$(ACTIVATE) && python -m neurodyn_nav figures --out docs/figures
 
-# Long tests of faults and load (docs/robustness.md, parts 3 and 4): not part of `make test`.
+# Long tests of faults and load (docs/robustness.md, parts 3 and 4), and the house on simulated
+# time at 1x and 4x (docs/ros.md, "Time"): not part of `make test`.
 # NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
 faults: build
 	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider -m long \
-	  test/test_faults.py test/test_load.py test/test_ros_layers.py
+	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_sim_time.py
 
 SOAK_RUNS ?= 100
 SOAK_SPEED ?= 4.0

@@ -1,6 +1,8 @@
 """
-Managed nodes and the lifecycle manager, as real processes: bring-up in order, a node killed and
-restarted, pause and resume; and ``autostart`` for a node started alone.
+Managed nodes and the lifecycle manager, as real processes.
+
+Bring-up in order, a node killed and restarted, pause and resume; and ``autostart`` for a node
+started alone.
 """
 
 import signal
