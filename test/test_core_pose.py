@@ -239,8 +239,12 @@ def test_passthrough_when_odometry_is_in_map():
     assert _close(estimator.pose()[:3], (3.1, 4.0, wrap_angle(7.0)))
     with pytest.raises(ValueError, match='no correction is needed'):
         estimator.add_localization(1.1, 0.0, 0.0, 0.0)
-    # switching frames starts over
-    report = estimator.add_odometry(1.2, 0.0, 0.0, 0.0, frame='odom')
+    # a stray message in the other frame is refused, the history kept
+    with pytest.raises(ValueError, match="in frame 'odom', while the odometry in use is in"):
+        estimator.add_odometry(1.2, 0.0, 0.0, 0.0, frame='odom')
+    assert _close(estimator.pose()[:3], (3.1, 4.0, wrap_angle(7.0)))
+    # once the frame in use has been silent for the history, switching frames starts over
+    report = estimator.add_odometry(3.2, 0.0, 0.0, 0.0, frame='odom')
     assert 'frame changed' in report and estimator.pose() is None
     custom = PoseEstimator(PoseParams(map_frame='world', odom_frame='wheel_odom'))
     custom.add_odometry(0.0, 1.0, 2.0, 0.0, frame='world')

@@ -182,8 +182,12 @@ ODOMETRY = {
                        'ignoring odometry: odometry twist (nan, 0.0) is not finite'),
     'odom-nan-orientation': (lambda p: _odom(p, q=Quaternion(z=math.nan, w=1.0)),
                              'ignoring odometry: orientation has a non-finite component'),
-    'odom-other-frame': (lambda p: _odom(p, frame='odom'),
-                         "ignoring odometry: odometry is in frame 'odom', expected 'map'"),
+    'odom-other-frame': (lambda p: _odom(p, frame='base_link'),
+                         "ignoring odometry: odometry is in frame 'base_link': expected 'odom' "
+                         "(corrected by localization) or 'map' (passed through)"),
+    'odom-second-publisher': (lambda p: _odom(p, frame='odom'),
+                              "ignoring odometry: odometry is in frame 'odom', while the "
+                              "odometry in use is in 'map' (two publishers of odometry?)"),
 }
 
 

@@ -109,6 +109,7 @@ def test_a_bad_scan_and_a_bad_localization_pose_are_refused_with_the_reason(stac
     off.pose.pose = convert.pose_stamped(500.0, 15.0, 0.0, frame_id='map',
                                          stamp=off.header.stamp).pose
     pose_pub.publish(off)
+    spin_for(probe.node, 2.5)  # the planner's error log for a localization pose: one per 2 s
     old = PoseWithCovarianceStamped()
     old.header.frame_id = 'map'
     old.header.stamp.sec = 1  # long before the odometry it would correct

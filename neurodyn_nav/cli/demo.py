@@ -1,9 +1,10 @@
 """
 ``neurodyn-nav demo``: the ROS system end to end on the house where Door L closes.
 
-Starts ``record``, ``simulator``, ``controller``, ``planner`` and ``scenario`` as processes
-(:class:`neurodyn_nav.ros.system.System`) on ``house_door_closes`` with
-``config/neurodyn_nav.yaml``, waits for the scenario's end, stops the nodes and the recorder in
+Starts ``record``, ``simulator``, ``controller``, ``planner``, the lifecycle ``manager`` and
+``scenario`` as processes (:class:`neurodyn_nav.ros.system.System`) on ``house_door_closes``
+with ``config/neurodyn_nav.yaml``, the nodes on the simulator's clock (``publish_clock``, at
+``--real-time-factor``), waits for the scenario's end, stops the nodes and the recorder in
 order, prints the driver's summary and where the bag is, and plots the run from the bag
 (``neurodyn-nav bag-report``'s figure). Ctrl-C stops everything cleanly (the bag is closed).
 """
@@ -36,6 +37,12 @@ def _parse(argv):
                              'default: %(default)s)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='give up after this many seconds (default: 600 / speed + 60)')
+    parser.add_argument('--real-time-factor', type=float, default=1.0,
+                        help="the nodes run on the simulator's clock (/clock), this many "
+                             'simulated seconds per wall second (default: %(default)s); a '
+                             'loaded machine slows the clock instead of the run')
+    parser.add_argument('--wall-clock', action='store_true',
+                        help="run the nodes on the wall clock instead of the simulator's")
     parser.add_argument('--no-record', action='store_true', help='do not record a bag')
     return parser.parse_args(argv)
 
@@ -46,9 +53,11 @@ def main(argv=None) -> int:
     try:
         scenario = load_scenario(options.scenario)
         base = ros_params.read_params_file(options.params)
+        clock = {} if options.wall_clock else ros_params.sim_time_overrides(
+            options.real_time_factor)
         overrides = ros_params.merge(
             ros_params.speed_overrides(options.speed, base),
-            ros_params.scenario_overrides(scenario, base),
+            ros_params.scenario_overrides(scenario, base), clock,
             {'scenario_driver': {'timeout': options.timeout or 600.0 / options.speed}})
     except (ScenarioError, ValueError, OSError) as error:
         print(f'neurodyn-nav demo: error: {error}', file=sys.stderr)
@@ -57,8 +66,11 @@ def main(argv=None) -> int:
     out = options.out.resolve()
     name = options.scenario.stem
     bag = None if options.no_record else out / f'{name}_{stamp}'
-    print(f'demo: {scenario.name} at {options.speed:g}x speed; nodes: record, simulator, '
-          f'controller, planner, scenario; logs in {out / "logs"}', flush=True)
+    clock = 'the wall clock' if options.wall_clock else \
+        f"the simulator's clock at {options.real_time_factor:g}x real time"
+    print(f'demo: {scenario.name} at {options.speed:g}x speed on {clock}; nodes: record, '
+          f'simulator, controller, planner, manager, scenario; logs in {out / "logs"}',
+          flush=True)
     system = System(scenario=options.scenario, params_file=options.params, overrides=overrides,
                     log_dir=out / 'logs', bag=bag, echo=lambda line: print(f'  scenario: {line}',
                                                                            flush=True))
@@ -69,7 +81,8 @@ def main(argv=None) -> int:
     code = None
     try:
         system.start()
-        code = system.wait(timeout=(options.timeout or 600.0 / options.speed) + 60.0)
+        slowest = 1.0 if options.wall_clock else min(1.0, options.real_time_factor)
+        code = system.wait(timeout=(options.timeout or 600.0 / options.speed) / slowest + 60.0)
     except KeyboardInterrupt:
         interrupted = True
         print('demo: interrupted: stopping the nodes', flush=True)

@@ -23,6 +23,9 @@ Decisions:
   refused: the odometry has stopped or the clocks disagree.
 - A localization older than the whole odometry history, or older than the correction in use
   (out of order), is refused; the correction in use holds.
+- The odometry's frame is the one in use: a message in the other frame (``map`` among ``odom``,
+  two publishers) is refused until the frame in use has been silent for ``history``; a stray
+  message must not throw the history away.
 - An odometry stamp more than ``tolerance`` before the newest (a simulator reset, ``/clock``
   jumping back) clears the history, the correction and a waiting localization, and is reported;
   one less far back is dropped (and reported), so the history stays ordered.
@@ -198,8 +201,14 @@ class PoseEstimator:
                              f'(corrected by localization) or {self._map!r} (passed through)')
         report = None
         if self._stamps and frame != self._frame:
-            report = (f'odometry frame changed from {self._frame!r} to {frame!r}: history and '
-                      'correction cleared')
+            if stamp - self._stamps[-1] <= self.params.history:
+                raise ValueError(
+                    f'odometry is in frame {frame!r}, while the odometry in use is in '
+                    f'{self._frame!r} (two publishers of odometry?): refused; the frame may '
+                    f'change once {self._frame!r} has been silent for {self.params.history} s')
+            report = (f'odometry frame changed from {self._frame!r} to {frame!r} (the old one '
+                      f'silent for {stamp - self._stamps[-1]:.3f} s): history and correction '
+                      'cleared')
             self.reset()
         elif self._stamps and stamp < self._stamps[-1]:
             newest = self._stamps[-1]
