@@ -64,3 +64,15 @@ def segment_touches_obstacle(obstacles, a, b):
                 if not (0 <= cx < nx and 0 <= cy < ny) or obstacles[cy, cx]:
                     return True
     return False
+
+
+def first_entered(trajectory, mask, geometry):
+    """Return the first (x, y) of a run's trajectory in a cell of ``mask`` or off the map."""
+    xy = np.asarray(trajectory, dtype=float)[:, 1:3]
+    ix = np.floor((xy[:, 0] - geometry.origin_x) / geometry.resolution).astype(int)
+    iy = np.floor((xy[:, 1] - geometry.origin_y) / geometry.resolution).astype(int)
+    off = (ix < 0) | (iy < 0) | (ix >= geometry.nx) | (iy >= geometry.ny)
+    inside = off.copy()
+    inside[~off] = mask[iy[~off], ix[~off]]
+    hits = np.flatnonzero(inside)
+    return None if hits.size == 0 else tuple(xy[hits[0]])

@@ -10,6 +10,7 @@ it drives at most 1.15 x the lattice optimum. The worlds are the suite's
 
 import math
 
+from generated_worlds import first_entered
 from neurodyn_nav.cli import suite
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.runner import run
@@ -35,16 +36,7 @@ def _scenario_without_radius(world, folder):
 
 def _entered_obstacle(world, trajectory):
     """Return the first (x, y) of the trajectory inside an obstacle cell or off the map."""
-    mask = world.obstacle_mask()
-    geometry = world.occupancy.geometry
-    xy = np.asarray(trajectory, dtype=float)[:, 1:3]
-    ix = np.floor((xy[:, 0] - geometry.origin_x) / geometry.resolution).astype(int)
-    iy = np.floor((xy[:, 1] - geometry.origin_y) / geometry.resolution).astype(int)
-    off = (ix < 0) | (iy < 0) | (ix >= geometry.nx) | (iy >= geometry.ny)
-    inside = off.copy()
-    inside[~off] = mask[iy[~off], ix[~off]]
-    hits = np.flatnonzero(inside)
-    return None if hits.size == 0 else tuple(xy[hits[0]])
+    return first_entered(trajectory, world.obstacle_mask(), world.occupancy.geometry)
 
 
 def _drive(world, optima, scenario):

@@ -11,6 +11,7 @@ import multiprocessing
 import pathlib
 import time
 
+from generated_worlds import first_entered
 from neurodyn_nav.core.field import GoalError
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.runner import run, RunOptions
@@ -423,18 +424,6 @@ def test_planner_set_sensed_blocks_the_goal_and_keeps_the_layer_across_maps():
 
 
 # ----------------------------------------------------------------------------- the closed loop
-def _entered(trajectory, mask, geometry):
-    """Return the first (x, y) of the trajectory in a cell of ``mask`` or off the map."""
-    xy = np.asarray(trajectory, dtype=float)[:, 1:3]
-    ix = np.floor((xy[:, 0] - geometry.origin_x) / geometry.resolution).astype(int)
-    iy = np.floor((xy[:, 1] - geometry.origin_y) / geometry.resolution).astype(int)
-    off = (ix < 0) | (iy < 0) | (ix >= geometry.nx) | (iy >= geometry.ny)
-    inside = off.copy()
-    inside[~off] = mask[iy[~off], ix[~off]]
-    hits = np.flatnonzero(inside)
-    return None if hits.size == 0 else tuple(xy[hits[0]])
-
-
 def _true_mask(scenario):
     """Return the scenario's true obstacles (map and hidden boxes) and its geometry."""
     occupancy = load_map(scenario.map_path)
@@ -496,7 +485,7 @@ def test_hidden_boxes_are_sensed_and_driven_round(closed_loops, tracking):
           f" {result['path_length']:.1f} m, {sensing}")
     assert result['reached'] and not result['collided'] and not result['unreachable']
     mask, geometry = _true_mask(load_scenario(HIDDEN_BOXES))
-    assert _entered(result['trajectory'], mask, geometry) is None
+    assert first_entered(result['trajectory'], mask, geometry) is None
     assert sensing['hidden_cells'] == 40 and sensing['hidden_cells_sensed'] >= 20
     assert sensing['scans'] == pytest.approx(10 * result['time_s'], abs=2)
     assert result['path_length'] < 1.4 * 40.0
@@ -539,5 +528,5 @@ def test_generated_worlds_with_a_hidden_box_on_the_route(closed_loops, seed):
           f"{result['path_length']:.1f} m, recoveries {result['recoveries']}, {sensing}")
     assert result['reached'] and not result['collided'] and not result['unreachable']
     mask, geometry = _true_mask(load_scenario(result['path']))
-    assert _entered(result['trajectory'], mask, geometry) is None
+    assert first_entered(result['trajectory'], mask, geometry) is None
     assert sensing['hidden_cells_sensed'] > 0  # the box was in its way, and seen
