@@ -4,7 +4,7 @@ import os
 import subprocess
 
 # One lookup of executables and shared files for the demo launcher and the tests.
-from neurodyn_nav.ros.system import executable, install_prefix, share_dir  # noqa: E402, F401
+from neurodyn_nav.launcher import executable, install_prefix, share_dir  # noqa: E402, F401
 
 
 def start(name, *args, **kwargs):

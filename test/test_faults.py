@@ -18,7 +18,7 @@ from neurodyn_nav.bag import common
 from neurodyn_nav.cli.soak import odometry_lost
 from neurodyn_nav.core.planner import REACHED
 from neurodyn_nav.core.world import load_map
-from neurodyn_nav.ros.system import wait_for_log
+from neurodyn_nav.launcher import wait_for_log
 import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, Probe, spin_for, spin_until

@@ -16,9 +16,9 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core.world import load_map
+from neurodyn_nav.launcher import wait_for_log
 from neurodyn_nav.ros import convert
 from neurodyn_nav.ros.convert import RELIABLE
-from neurodyn_nav.ros.system import wait_for_log
 import pytest
 import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, start_node

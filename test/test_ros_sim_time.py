@@ -11,8 +11,8 @@ import time
 
 from neurodyn_nav.bag import compare
 from neurodyn_nav.core.scenario import load_scenario
+from neurodyn_nav.launcher import System
 from neurodyn_nav.ros import params as ros_params
-from neurodyn_nav.ros.system import System
 import numpy as np
 import pytest
 from ros_nav import PARAMS, SCENARIOS

@@ -2,7 +2,7 @@
 ``neurodyn-nav demo``: the ROS system end to end on the house where Door L closes.
 
 Starts ``record``, ``simulator``, ``controller``, ``planner``, the lifecycle ``manager`` and
-``scenario`` as processes (:class:`neurodyn_nav.ros.system.System`) on ``house_door_closes``
+``scenario`` as processes (:class:`neurodyn_nav.launcher.System`) on ``house_door_closes``
 with ``config/neurodyn_nav.yaml``, the nodes on the simulator's clock (``publish_clock``, at
 ``--real-time-factor``), waits for the scenario's end, stops the nodes and the recorder in
 order, prints the driver's summary and where the bag is, and plots the run from the bag
@@ -17,8 +17,8 @@ import signal
 import sys
 
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
+from neurodyn_nav.launcher import share_dir, System
 from neurodyn_nav.ros import params as ros_params
-from neurodyn_nav.ros.system import share_dir, System
 
 
 def _parse(argv):

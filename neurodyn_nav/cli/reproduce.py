@@ -4,7 +4,7 @@
 Reads the bag's inputs (``map``, ``obstacles``, ``goal_pose``, ``initialpose``) and the run's
 parameters (metadata ``custom_data``, written by the launcher; else ``--params`` at ``--speed``),
 starts fresh ``record``, ``simulator``, ``controller`` and ``planner`` processes
-(:class:`neurodyn_nav.ros.system.System`), replays only the inputs into them, and records the
+(:class:`neurodyn_nav.launcher.System`), replays only the inputs into them, and records the
 new run. The inputs of the start (map, layer, initial pose, goal) go out with their recorded
 timing, from the first input on; those recorded after the robot had started moving (the
 driver's events: a closing door, a new goal) go out when the new robot has travelled as far as
@@ -32,10 +32,10 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from neurodyn_nav.bag import common, compare
 from neurodyn_nav.core.planner import REACHED
+from neurodyn_nav.launcher import share_dir, System
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros import params as ros_params
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
-from neurodyn_nav.ros.system import share_dir, System
 import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Bool

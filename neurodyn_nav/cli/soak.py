@@ -1,7 +1,7 @@
 """
 ``neurodyn-nav soak``: many consecutive scenario runs through the ROS system, each recorded.
 
-Every run starts a fresh :class:`neurodyn_nav.ros.system.System` (recorder, simulator,
+Every run starts a fresh :class:`neurodyn_nav.launcher.System` (recorder, simulator,
 controller, planner, scenario driver; one node at a time) on one scenario at ``--speed`` times
 the paper's speed (``neurodyn_nav.ros.params.speed_overrides``), waits for the driver's
 summary, stops the processes in order and reads the bag. The scenarios: the shipped ones
@@ -35,7 +35,7 @@ BEGIN, END = '<!-- soak:begin -->', '<!-- soak:end -->'
 def scenario_files(runs: int, folder: pathlib.Path, *, size=DEFAULT_SIZE) -> list:
     """Return ``runs`` scenario files: the shipped ones, then generated worlds (seeds 0, 1 ...)."""
     from neurodyn_nav.cli import suite
-    from neurodyn_nav.ros.system import share_dir
+    from neurodyn_nav.launcher import share_dir
     shipped = sorted((share_dir() / 'config' / 'scenarios').glob('*.yaml'))
     files = shipped[:runs]
     seed = 0
@@ -94,7 +94,7 @@ def run_one(scenario: pathlib.Path, *, speed: float, out: pathlib.Path, index: i
             keep_bag: bool = False) -> dict:
     """Run ``scenario`` through the ROS system once, recorded; return its row."""
     from neurodyn_nav.ros import params as ros_params
-    from neurodyn_nav.ros.system import share_dir, System
+    from neurodyn_nav.launcher import share_dir, System
     params_file = share_dir() / 'config' / 'neurodyn_nav.yaml'
     base = ros_params.read_params_file(params_file)
     loaded = load_scenario(scenario)

@@ -389,9 +389,10 @@ class PlannerNode(ManagedNode):
             self._pose.reset()
             self._progress.reset()
             self._last_status_time = -math.inf
-        self._odom = self._pose.pose() or self._odom
+        pose = self._pose.pose()  # None: no map-frame pose now (why_not says why)
+        self._odom = pose or self._odom
         age = None if self._odom is None else now - self._odom[3]
-        fresh = age is not None and age <= self._odom_timeout and not self._pose.why_not
+        fresh = pose is not None and age <= self._odom_timeout
         pose_problem = None
         if fresh and self._planner.field is not None:
             try:
@@ -404,7 +405,7 @@ class PlannerNode(ManagedNode):
         if not fresh and status.state in (core.PLANNING, core.REACHED, core.UNREACHABLE,
                                           core.WAITING_FOR_ACTIVITY):
             if pose_problem is None:
-                pose_problem = self._pose.why_not or age_reason(
+                pose_problem = self._pose.why_not if pose is None else age_reason(
                     'odometry', age, self._odom_timeout, 'odom_timeout')
             status = core.PlanStatus(core.WAITING_FOR_POSE, ms_per_update=status.ms_per_update,
                                      iterations=status.iterations, reason=pose_problem)

@@ -61,7 +61,7 @@ def share_dir() -> pathlib.Path:
     prefix = install_prefix()
     if prefix is not None and (prefix / 'share' / PACKAGE).is_dir():
         return prefix / 'share' / PACKAGE
-    return pathlib.Path(__file__).resolve().parents[2]
+    return pathlib.Path(__file__).resolve().parents[1]
 
 
 def ros_environment() -> dict:
