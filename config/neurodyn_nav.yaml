@@ -164,6 +164,8 @@ scenario_driver:
     resend_period: 1.0        # [s] initialpose / goal again while not taken
     start_delay: 1.0          # [s] before placing the robot (discovery)
     frame_id: map
+    footprint: ''             # as robot_simulator's: the collision the driver judges
+    footprint_padding: 0.0    # [m]
     # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
     # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
     odom_frame: odom

@@ -204,3 +204,44 @@ def test_run_figure_uses_the_page(tmp_path, monkeypatch):
     print(f'map panel {box.x0:.3f}..{box.x1:.3f} of the width, colour bar to {colourbar.x1:.3f}')
     assert box.x0 < 0.12 and colourbar.x1 > 0.9
     assert (tmp_path / 'run.png').stat().st_size > 20000
+
+
+def test_a_footprint_is_judged_as_a_rectangle_and_cleared_by_its_radius():
+    """The closed loop with the car's rectangle: reached, no collision; collisions cover it."""
+    from neurodyn_nav.core import loop
+    from neurodyn_nav.core.footprint import Footprint
+    from neurodyn_nav.core.runner import clearance
+    from neurodyn_nav.core.world import World
+    car = Footprint(length=1.6, width=0.8, rear_overhang=0.3)
+    scenario = load_scenario(ROOT / 'config' / 'scenarios' / 'study41_free.yaml')
+    options = RunOptions(tracking='neural', footprint=car)
+    assert clearance(scenario, options) == pytest.approx(car.circumscribed_radius)
+    result = run(scenario, options=options)
+    assert result['reached'] and not result['collided']
+    # a wall at x >= 10: the rear axle at 9 is free, the rectangle (1.3 m ahead) is not
+    data = np.zeros((10, 20), dtype=np.int8)
+    data[:, 10:] = 100
+    world = World(OccupancyMap(GridGeometry(20, 10, 1.0, 0.0, 0.0), data))
+    assert loop.judge(world, 9.0, 5.0, 0.0, None) is None
+    assert loop.judge(world, 9.0, 5.0, 0.0, None, footprint=car) == loop.COLLIDED
+    assert loop.judge(world, 9.0, 5.0, math.pi, None, footprint=car) is None  # facing away
+    with pytest.raises(ValueError, match='footprint'):
+        RunOptions(footprint='1.6 x 0.8').validate()
+
+
+def test_the_parameter_file_footprint_is_the_runner_s(tmp_path):
+    """neural_field_planner.footprint in a parameter file: the headless runner's car too."""
+    import yaml
+    from neurodyn_nav.core.config import load_params
+    spec = yaml.safe_load((ROOT / 'config' / 'neurodyn_nav.yaml').read_text())
+    spec['neural_field_planner']['ros__parameters']['footprint'] = \
+        '[[-0.3, -0.4], [1.3, -0.4], [1.3, 0.4], [-0.3, 0.4]]'
+    path = tmp_path / 'car.yaml'
+    path.write_text(yaml.safe_dump(spec))
+    footprint = load_params(path).run_options.footprint
+    assert (footprint.length, footprint.width, footprint.rear_overhang) == \
+        pytest.approx((1.6, 0.8, 0.3))
+    spec['neural_field_planner']['ros__parameters']['footprint'] = '[[0, 0], [1, 1], [0, 2]]'
+    path.write_text(yaml.safe_dump(spec))
+    with pytest.raises(ValueError, match='footprint'):
+        load_params(path)

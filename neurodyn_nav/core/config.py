@@ -17,6 +17,7 @@ from dataclasses import dataclass, field as dc_field, fields
 import pathlib
 
 from neurodyn_nav.core.field import FieldParams
+from neurodyn_nav.core.footprint import Footprint
 from neurodyn_nav.core.robot import CarParams
 from neurodyn_nav.core.runner import RunOptions
 from neurodyn_nav.core.tracking import TrackingParams
@@ -218,6 +219,14 @@ def load_params(path=None):
         elif name not in ('horizon', 'updates_per_cycle'):
             value = float(value)
         setattr(params.run_options, _RUNNER_RENAMES.get(name, name), value)
+    footprint = str(planner.get('footprint', '') or '')
+    if footprint.strip():  # the planner's footprint: the runner's car is the same rectangle
+        try:
+            params.run_options.footprint = Footprint.from_string(footprint).padded(
+                float(planner.get('footprint_padding', 0.0)))
+        except ValueError as error:
+            raise ValueError(f'{path}: neural_field_planner: footprint {footprint!r}: '
+                             f'{error}') from None
     runner = _section(spec, 'headless_runner', path)
     option_names = {f.name for f in fields(RunOptions)}
     for name, value in runner.items():

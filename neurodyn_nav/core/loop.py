@@ -100,16 +100,30 @@ class ScenarioEvents:
         return out
 
 
+def collides(world, x, y, yaw, footprint=None) -> bool:
+    """
+    Return whether the car at (x, y, yaw) [m, rad] is in an obstacle of ``world`` or off it.
+
+    The one collision rule: the reference point in an obstacle cell (not inflated), or, with a
+    ``footprint`` (:class:`neurodyn_nav.core.footprint.Footprint`), any cell the rectangle
+    covers. The headless runner, the simulator node and the scenario driver judge with it.
+    """
+    if footprint is None:
+        return world.in_obstacle(x, y)
+    return footprint.collides(world.raw_mask(), world.geometry, x, y, yaw)
+
+
 def judge(world, x, y, yaw, goal, *, tolerance=0.0, yaw_tolerance=math.pi / 4,
-          planner_reached=False):
+          planner_reached=False, footprint=None):
     """
     Return COLLIDED, REACHED or None for the robot at (x, y, yaw) [m, rad].
 
-    Collided: the reference point is in an obstacle cell of ``world`` (not inflated) or off the
-    map. Reached: the planner says so (``planner_reached``), or the pose is within
-    ``tolerance`` [m] (> 0) and ``yaw_tolerance`` [rad] of ``goal`` (x, y, yaw or None).
+    Collided: :func:`collides` (the reference point, or the ``footprint``, in an obstacle cell
+    of ``world``, or off the map). Reached: the planner says so (``planner_reached``), or the
+    pose is within ``tolerance`` [m] (> 0) and ``yaw_tolerance`` [rad] of ``goal`` (x, y, yaw or
+    None).
     """
-    if world.in_obstacle(x, y):
+    if collides(world, x, y, yaw, footprint):
         return COLLIDED
     if planner_reached:
         return REACHED

@@ -22,10 +22,12 @@ and the scan's layer becomes the planner's sensed layer (docs/closed_loop.md, de
 from dataclasses import dataclass
 import math
 import time
+from typing import Optional
 
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
+from neurodyn_nav.core.footprint import Footprint
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.robot import CarParams, CarState, step
 from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer, ScanParams, simulate_scan
@@ -59,6 +61,9 @@ class RunOptions:
     planning_resolution: float = None  # [m] the field's cell (0: the map's own, the paper;
     #                                    None: closed loop the parameter file's, 1.0 = its car's
     #                                    (docs/planner.md, decision 22), else 0)
+    footprint: Optional[Footprint] = None  # closed loop: the car's rectangle: collisions cover
+    #                              it, and obstacles are inflated by its circumscribed radius
+    #                              when the scenario gives no robot_radius (docs/ros.md)
     sensing: bool = False        # closed loop: a simulated lidar scans the true world and its
     #                              layer is the planner's sensed layer (decision 10)
     scan: ScanParams = None      # the simulated lidar (None: ScanParams())
@@ -97,6 +102,10 @@ class RunOptions:
                              f'{self.planning_resolution!r}')
         loop.ProgressParams(self.required_movement_radius, self.movement_time_allowance)\
             .validate()
+        if self.footprint is not None:
+            if not isinstance(self.footprint, Footprint):
+                raise ValueError(f'footprint must be a Footprint, got {self.footprint!r}')
+            self.footprint.validate()
         if not isinstance(self.sensing, bool):
             raise ValueError(f'sensing must be true or false, got {self.sensing!r}')
         if self.sensing and self.tracking == 'none':
@@ -115,12 +124,16 @@ def clearance(scenario, options):
     """
     Return the obstacle inflation [m] of a run: the scenario's, else the options', else default.
 
-    The default is the packaged parameter file's ``neural_field_planner.robot_radius`` in closed
-    loop (the nodes' value: docs/closed_loop.md, decision 2) and 0 with ``tracking='none'``
-    (the robot sits exactly on the lattice).
+    The options' are the footprint's circumscribed radius when there is a footprint (as the
+    planner node's), else ``robot_radius``. The default is the packaged parameter file's
+    ``neural_field_planner.robot_radius`` in closed loop (the nodes' value:
+    docs/closed_loop.md, decision 2) and 0 with ``tracking='none'`` (the robot sits exactly on
+    the lattice).
     """
     if scenario.robot_radius is not None:
         return float(scenario.robot_radius)
+    if options.footprint is not None:
+        return float(options.footprint.circumscribed_radius)
     if options.robot_radius is not None:
         return float(options.robot_radius)
     if options.tracking == 'none':
@@ -420,7 +433,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
         commands.append([travelled, command.u1, command.u2_raw, command.u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
         sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
-        if loop.judge(sim.truth, state.x, state.y, state.yaw, None) == loop.COLLIDED:
+        if loop.judge(sim.truth, state.x, state.y, state.yaw, None,
+                      footprint=options.footprint) == loop.COLLIDED:
             collided = True
             break
     if poses:

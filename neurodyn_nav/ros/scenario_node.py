@@ -35,7 +35,7 @@ from neurodyn_nav.core.world import load_map, MapError, World
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
-from neurodyn_nav.ros.params import BIG, ParameterError, ParameterSet
+from neurodyn_nav.ros.params import BIG, declare_footprint, ParameterError, ParameterSet
 from neurodyn_nav.ros.pose_input import PoseInput
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -75,6 +75,7 @@ class ScenarioDriver(Node):
         self._start_delay = params.declare(
             'start_delay', 1.0, 'wait this long before placing the robot, so that every node '
             'and a recorder have discovered the driver [s]', low=0.0, high=BIG)
+        self._footprint = declare_footprint(params)  # the referee judges as the simulator
         if not path:
             raise ParameterError('no scenario: pass FILE.yaml or -p scenario_file:=FILE.yaml')
         try:
@@ -214,7 +215,8 @@ class ScenarioDriver(Node):
     def _judge(self, x: float, y: float, yaw: float) -> None:
         goal = self._goal
         verdict = loop.judge(self._world, x, y, yaw, (goal.x, goal.y, goal.yaw),
-                             tolerance=self._tolerance, yaw_tolerance=self._yaw_tolerance)
+                             tolerance=self._tolerance, yaw_tolerance=self._yaw_tolerance,
+                             footprint=self._footprint)
         if verdict == loop.COLLIDED or self._collision_reported:
             self._finish(reached=False, collided=True, why='collision at '
                          f'({x:.2f}, {y:.2f})')

@@ -38,6 +38,7 @@ import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
+from neurodyn_nav.core import loop
 from neurodyn_nav.core.pose import compose, inverse, OdometryDrift
 from neurodyn_nav.core.robot import (
     CarParams,
@@ -265,11 +266,8 @@ class SimulatorNode(ManagedNode):
     # ------------------------------------------------------------------------------- motion
     def _in_obstacle(self, x: float, y: float, yaw: float) -> bool:
         """Return whether the car at (x, y, yaw) touches an obstacle cell or leaves the map."""
-        if self._world is None:
-            return False
-        if self._footprint is None:
-            return self._world.in_obstacle(x, y)
-        return self._footprint.collides(self._world.raw_mask(), self._world.geometry, x, y, yaw)
+        return self._world is not None and loop.collides(self._world, x, y, yaw,
+                                                         self._footprint)
 
     def _check_inside(self, *, placed: bool) -> None:
         inside = self._in_obstacle(self._state.x, self._state.y, self._state.yaw)
