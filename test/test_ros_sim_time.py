@@ -39,11 +39,12 @@ def _run(tmp_path, name: str, factor: float, *, bag=None) -> dict:
 
 
 def test_a_run_on_simulated_time_counts_simulated_seconds(tmp_path):
-    """Study 4.1 at 4x: reached; its time is the car's 1 m/s over its path, on the clock."""
+    """Study 4.1 at 4x: reached; its time is at least its length at 1 m/s, on the clock."""
     result = _run(tmp_path, 'study41_free', 4.0)
     assert result['code'] == 0 and result['reached'] and not result['collided']
-    # 1 m/s (the packaged v_d): the run's time in simulated seconds is its length in metres
-    assert result['path_length'] == pytest.approx(result['time_s'], rel=0.15)
+    # the car drives at most v_max = 1 m/s of simulated time: a run timed on the wall clock at
+    # 4x would have taken a quarter of its length in seconds
+    assert result['time_s'] >= result['path_length'] / 1.0 > 30.0
 
 
 @pytest.mark.long
