@@ -56,18 +56,25 @@ figures: build
 	mkdir -p docs/figures
 	$(ACTIVATE) && python -m neurodyn_nav figures --out docs/figures
 
-# Long tests of faults and load (docs/robustness.md, parts 3 and 4), and the house on simulated
+# Long tests of faults and load (docs/robustness.md, parts 3 and 4), recorders killed 20 times
+# per storage and under the load (docs/bags.md, "A killed recorder"), and the house on simulated
 # time at 1x and 4x (docs/ros.md, "Time"): not part of `make test`.
 # NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
 faults: build
 	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider -m long \
-	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_sim_time.py
+	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_sim_time.py \
+	  test/test_bag_kill_long.py
 
+# The soak, then one recording of the running system for RECORD_MINUTES (file size per minute,
+# the recorder's memory, the messages lost; docs/bags.md): `make soak SOAK_RUNS=0` for it alone.
 SOAK_RUNS ?= 100
 SOAK_SPEED ?= 4.0
+RECORD_MINUTES ?= 30
 soak: build
-	$(ACTIVATE) && python -m neurodyn_nav soak --runs $(SOAK_RUNS) --speed $(SOAK_SPEED) \
-	  --out $(OUT)/soak --doc docs/robustness.md
+	test "$(SOAK_RUNS)" = 0 || { $(ACTIVATE) && python -m neurodyn_nav soak --runs $(SOAK_RUNS) \
+	  --speed $(SOAK_SPEED) --out $(OUT)/soak --doc docs/robustness.md; }
+	$(ACTIVATE) && NEURODYN_NAV_LONG=1 NEURODYN_NAV_RECORD_MINUTES=$(RECORD_MINUTES) \
+	  python -m pytest -v -s -p no:cacheprovider -m long test/test_bag_long_recording.py
 
 clean:
 	rm -rf build install log $(OUT)

@@ -225,7 +225,7 @@ def _readable(bag) -> tuple:
 @pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM],
                          ids=['SIGKILL', 'SIGINT', 'SIGTERM'])
 def test_recorder_signal(tmp_path, ros, sig, storage):
-    """SIGINT / SIGTERM: the bag is complete; SIGKILL: nothing of it is readable (stated)."""
+    """SIGINT / SIGTERM: the bag is complete; SIGKILL: after bag-reindex, all but the last 1 s."""
     probe, geometry = ros
     stack = _driving_stack(_folder(tmp_path), probe, geometry)
     bag = tmp_path / 'bag'
@@ -251,9 +251,13 @@ def test_recorder_signal(tmp_path, ros, sig, storage):
               f'them missing, largest gap {gaps:.3f} s, last {tail:.3f} s before the signal; '
               f'error: {error}')
         if sig == signal.SIGKILL:
-            # docs/robustness.md, open case: the writer keeps the messages until it closes
-            assert total == 0, 'a killed recorder now leaves messages: update docs/robustness.md'
-            assert storage == 'sqlite3' or error is not None  # a clear BagError, no traceback
+            # the recorder made its messages durable as it went (docs/bags.md, "A killed
+            # recorder"): bag-reindex makes the bag whole, with the odometry up to the kill
+            from neurodyn_nav.bag.reindex import reindex
+            reindex(bag)
+            total, odom, error = _readable(bag)
+            assert error is None and (bag / 'metadata.yaml').is_file()
+            assert odom and signalled - odom[-1][0] <= 1.5, 'more than one interval lost'
             return
         assert recorder.returncode == 0
         assert (bag / 'metadata.yaml').is_file()

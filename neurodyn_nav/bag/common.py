@@ -46,6 +46,8 @@ PARAMETERS_KEY = 'neurodyn_nav.parameters'
 #: rosbag2's QoS time for "infinite" (RMW_DURATION_INFINITE), as Jazzy writes it.
 _INFINITE_NS = 2**63 - 1
 _INFINITE = QosTime(*divmod(_INFINITE_NS, 10**9))
+#: The magic that begins and ends an MCAP file (a file without it at its end was never closed).
+MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 
 def _system_qos(depth: int, durability: QosDurability) -> Qos:
@@ -292,16 +294,50 @@ def open_bag(path) -> Reader:
         raise BagError(f'no bag at {path}: it does not exist')
     if path.is_dir() and not (path / 'metadata.yaml').is_file():
         storage = sorted(path.glob('*.mcap')) + sorted(path.glob('*.db3'))
-        hint = (f'; to read the storage file alone, pass {storage[0]}' if storage
-                else ', nor any .mcap or .db3 file')
-        raise BagError(f'{path} is not a rosbag2 bag: it has no metadata.yaml{hint}')
+        if not storage:
+            raise BagError(f'{path} is not a rosbag2 bag: it has no metadata.yaml, nor any '
+                           '.mcap or .db3 file')
+        if unfinished(storage[0]):
+            raise BagError(f'{path} is an unfinished bag (no metadata.yaml, {storage[0].name} '
+                           f'never closed: its recorder was killed?): run '
+                           f'neurodyn-nav bag-reindex {path}')
+        raise BagError(f'{path} is not a rosbag2 bag: it has no metadata.yaml; to read the '
+                       f'storage file alone, pass {storage[0]}, or rebuild metadata.yaml: '
+                       f'neurodyn-nav bag-reindex {path}')
     try:
         reader = Reader(path)
         reader.open()
     except Exception as error:  # rosbags, yaml, sqlite and struct errors alike
+        files = [path] if path.is_file() else sorted(path.glob('*.mcap'))
+        folder = path.parent if path.is_file() else path
+        hint = (f'; a recording that was never closed: run neurodyn-nav bag-reindex {folder}'
+                if any(unfinished(file) for file in files) else '')
         raise BagError(f'cannot read the bag {path}: {error or type(error).__name__} '
-                       '(corrupt or not a rosbag2 bag)') from None
+                       f'(corrupt or not a rosbag2 bag){hint}') from None
     return reader
+
+
+def unfinished(path: pathlib.Path) -> bool:
+    """
+    Return True if the storage file ``path`` was never closed (its recorder was killed).
+
+    An MCAP file without the magic at its end; an SQLite database beside a journal of a
+    transaction left open.
+    """
+    path = pathlib.Path(path)
+    try:
+        if path.suffix == '.mcap':
+            size = path.stat().st_size
+            with path.open('rb') as stream:
+                head = stream.read(8)
+                stream.seek(max(0, size - 8))
+                return head == MCAP_MAGIC and stream.read(8) != MCAP_MAGIC
+        if path.suffix == '.db3':
+            journal = path.with_name(path.name + '-journal')
+            return journal.is_file() and journal.stat().st_size > 0
+    except OSError:
+        return False
+    return False
 
 
 def read_messages(reader: Reader, connections: Iterable[Connection] = (),

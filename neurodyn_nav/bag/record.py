@@ -8,8 +8,12 @@ the system's topics, with their known type and QoS
 (:data:`~neurodyn_nav.bag.common.KNOWN_TOPICS`), and to others as soon as each has a publisher,
 with the type and the QoS the graph reports. It writes a rosbag2 bag (metadata version 9, as
 Jazzy's ``ros2 bag record`` writes it) with each topic's offered QoS profiles and the receive
-timestamps. Stop it with Ctrl-C (SIGINT) or SIGTERM: it takes what the middleware has already
-received, closes the bag (index, metadata.yaml) and prints what it wrote.
+timestamps. Every half ``--flush-interval`` (default 1 s) it makes what it has received durable
+(:mod:`~neurodyn_nav.bag.durable`: the MCAP chunk written, the SQLite transaction committed, the
+file synced), so that a SIGKILL loses at most the messages of the last interval; ``neurodyn-nav
+bag-reindex DIR`` then makes the killed bag whole. Stop it with Ctrl-C (SIGINT) or SIGTERM: it
+takes what the middleware has already received, closes the bag (index, metadata.yaml) and
+prints what it wrote.
 """
 
 import argparse
@@ -20,15 +24,17 @@ import sys
 import time
 from typing import Sequence
 
-from neurodyn_nav.bag import common
+from neurodyn_nav.bag import common, durable
 from neurodyn_nav.ros import spin
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
-_STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+_STORAGES = durable.STORAGES
 _BURST = 100  # messages of one topic taken per callback at most, so no topic starves the others
+_DRAIN = 1000  # messages of one topic taken from the middleware at most before a flush
+#: [s] default longest time a received message stays in memory only (lost to a SIGKILL).
+FLUSH_INTERVAL = 1.0
 
 
 def _request_qos(offered) -> QoSProfile:
@@ -73,49 +79,61 @@ class Recorder(Node):
 
     def __init__(self, *, output: pathlib.Path, topics: Sequence[str] = common.DEFAULT_TOPICS,
                  storage: str = 'mcap', discovery_period: float = 0.1,
-                 custom_data: dict | None = None, **kwargs) -> None:
+                 custom_data: dict | None = None, flush_interval: float = FLUSH_INTERVAL,
+                 sync: bool = True, **kwargs) -> None:
         """
         Create the bag folder ``output`` and start recording ``topics``.
 
         Topics of the system (:data:`~neurodyn_nav.bag.common.KNOWN_TOPICS`) are subscribed at
         once with their known type and QoS; the others as soon as the graph shows a publisher.
-        ``custom_data`` (str to str) goes into metadata.yaml's ``custom_data``.
+        ``custom_data`` (str to str) goes into metadata.yaml's ``custom_data``. Every
+        ``flush_interval / 2`` seconds what the middleware holds is taken and everything
+        received is made durable (``sync``: and synced to the disk), so that no received
+        message stays in memory only for longer than ``flush_interval``.
 
-        :raises common.BagError: if ``output`` exists (a bag is never overwritten) or the
-            storage is unknown.
+        :raises common.BagError: if ``output`` exists (a bag is never overwritten), the storage
+            is unknown or ``flush_interval`` is not positive.
         """
         if storage not in _STORAGES:
             raise common.BagError(f"unknown storage '{storage}': use one of {sorted(_STORAGES)}")
+        if not 0.0 < flush_interval < float('inf'):
+            raise common.BagError(f'--flush-interval must be > 0 s, not {flush_interval}')
         self._output = pathlib.Path(output)
-        try:
-            self._writer = Writer(self._output, version=9, storage_plugin=_STORAGES[storage])
-        except WriterError:
-            raise common.BagError(_exists_message(self._output)) from None
+        if self._output.exists():
+            raise common.BagError(_exists_message(self._output))
+        self._writer = durable.DurableWriter(self._output, storage=storage,
+                                             custom_data=custom_data, sync=sync)
         super().__init__('recorder', **kwargs)
-        try:
-            self._writer.open()
-        except WriterError:
-            raise common.BagError(_exists_message(self._output)) from None
-        for key, value in (custom_data or {}).items():
-            self._writer.set_custom_data(str(key), str(value))
+        if self._output.exists():
+            raise common.BagError(_exists_message(self._output))
+        self._writer.create()
+        self._closed = False
+        self._recorded = {}  # resolved name -> _Topic
         self._storage = storage
+        self._flushes = 0
+        self._flush_seconds = []  # the duration of each flush [s], for the summary
         self._topics = {}  # resolved name -> the name asked for
         for name in topics:
             self._topics.setdefault(self.resolve_topic_name(name), name)
-        self._recorded = {}  # resolved name -> _Topic
         self._counts = {}
         self._skipped = set()
         self._first_stamp = None
         self._last_stamp = None
-        self._closed = False
+        self._flushed_at = time.monotonic()
+        self._flush_timer = self.create_timer(flush_interval / 2.0, self.flush)
         for topic, asked in self._topics.items():
             known = common.KNOWN_TOPICS.get(asked.rsplit('/', 1)[-1])
             if known is not None:
                 self._subscribe(topic, known[0], [known[1]], known=True)
+                # the first topics receive while the others are subscribed (a second or more
+                # on a loaded machine, before the node spins): made durable meanwhile too
+                if time.monotonic() - self._flushed_at >= flush_interval / 2.0:
+                    self.flush()
         self._timer = self.create_timer(discovery_period, self._discover)
-        print(f'record: recording {len(self._topics)} topics into {self._output} ({storage})',
-              flush=True)
+        print(f'record: recording {len(self._topics)} topics into {self._output} ({storage}, '
+              f'durable every {flush_interval / 2.0:g} s)', flush=True)
         self._discover()
+        self.flush()
 
     @property
     def counts(self) -> dict:
@@ -258,6 +276,26 @@ class Recorder(Node):
             self._write(state, data, info.get('received_timestamp') or time.time_ns())
             taken += 1
 
+    def flush(self) -> int:
+        """
+        Take what the middleware holds, then make every received message durable.
+
+        Returns how many messages were made durable (0: nothing was pending, no write).
+        """
+        if self._closed:
+            return 0
+        self._flushed_at = time.monotonic()
+        for state in list(self._recorded.values()):
+            self._take_pending(state, _DRAIN)
+        if not self._writer.pending:
+            return 0
+        began = time.monotonic()
+        count = self._writer.flush()
+        self._flushes += 1
+        self._flush_seconds.append(time.monotonic() - began)
+        del self._flush_seconds[:-1000]  # the latest ones: memory stays flat
+        return count
+
     def close(self) -> None:
         """
         Close the bag (index, metadata.yaml) and print a summary.
@@ -279,6 +317,10 @@ class Recorder(Node):
                 for topic, state in self._recorded.items() if state.connection is not None]
         lines = [f'record: wrote {self._output} ({self._storage}, rosbag2 metadata version 9): '
                  f'{total} messages over {span:.2f} s']
+        if self._flushes:
+            longest = max(self._flush_seconds) * 1e3
+            lines.append(f'made durable {self._flushes} times while recording (the latest '
+                         f'{len(self._flush_seconds)} took at most {longest:.1f} ms)')
         if rows:
             lines.append(common.format_table(rows, ('topic', 'type', 'count')))
         missing = [topic for topic in self._topics
@@ -315,6 +357,13 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--custom-data', action='append', default=[], metavar='KEY=VALUE',
                         help="store KEY: VALUE in metadata.yaml's custom_data (repeatable; as "
                              'ros2 bag record --custom-data)')
+    parser.add_argument('--flush-interval', type=float, default=FLUSH_INTERVAL, metavar='S',
+                        help='make what was received durable at least every S seconds (it '
+                             'flushes every S/2): a SIGKILL loses at most the last S, and '
+                             'neurodyn-nav bag-reindex DIR opens the bag (default: %(default)s)')
+    parser.add_argument('--no-sync', action='store_true',
+                        help='do not fsync the storage at each flush (a killed process loses '
+                             'nothing more; a power cut may)')
     options = parser.parse_args(argv)
     options.custom = {}
     for text in options.custom_data:
@@ -336,7 +385,9 @@ def main(args=None) -> int:
     # of a write; destroying the node then closes the bag.
     return spin.run_main(
         'record', lambda: Recorder(output=options.output, topics=options.topics,
-                                   storage=options.storage, custom_data=options.custom),
+                                   storage=options.storage, custom_data=options.custom,
+                                   flush_interval=options.flush_interval,
+                                   sync=not options.no_sync),
         args=own[:1] + ros, errors=(common.BagError,), error_code=1)
 
 

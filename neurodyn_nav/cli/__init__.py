@@ -15,6 +15,8 @@ _COMMANDS = {
     'suite': ('neurodyn_nav.cli.suite', 'closed loop over 100+ generated worlds (a table)'),
     'figures': ('neurodyn_nav.cli.figures', 'write the documentation figures'),
     'bag-report': ('neurodyn_nav.bag.report', 'summarise and plot a rosbag2 bag (no rclpy)'),
+    'bag-reindex': ('neurodyn_nav.bag.reindex',
+                    'rebuild a killed recording into a bag that opens (no rclpy)'),
     'reproduce': ('neurodyn_nav.cli.reproduce', 'run a recorded bag again, compare the two runs'),
     'soak': ('neurodyn_nav.cli.soak', 'many recorded scenario runs through the ROS system'),
 }
