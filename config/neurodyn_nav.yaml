@@ -64,6 +64,7 @@ neural_field_planner:
     marking: true
     clearing: true
     inf_is_valid: true        # +inf (no return) clears up to raytrace_max_range
+    known_tolerance: 0.15     # [m] a hit this close to a map cell is the map's (0: Nav2's rule)
     autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 tracking_controller:

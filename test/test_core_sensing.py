@@ -16,7 +16,7 @@ from neurodyn_nav.core.field import GoalError
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario
-from neurodyn_nav.core.sensing import (ObstacleLayerParams, ScanLayer, ScanParams,
+from neurodyn_nav.core.sensing import (explained, ObstacleLayerParams, ScanLayer, ScanParams,
                                        simulate_scan)
 from neurodyn_nav.core.world import GridGeometry, inflate, load_map, MapError, OccupancyMap, \
     save_map, World
@@ -178,6 +178,84 @@ def test_marks_are_true_obstacles_and_clears_never_are(seed):
         assert not (before & truth & ~layer.mask).any(), 'an obstacle cell was cleared'
         assert summary.skipped == 0 and summary.marked > 0
     assert layer.mask.sum() > 0.3 * truth.sum()
+
+
+def _house_poses(truth, count, seed):
+    """Return ``count`` random free poses of the house, 1.5 m or more from any wall."""
+    rng = np.random.default_rng(seed)
+    clear = ~inflate(truth, 1.5)
+    free = np.argwhere(clear)
+    for iy, ix in free[rng.choice(len(free), count, replace=False)]:
+        x, y = ix + rng.random(), iy + rng.random()
+        yield x, y, float(rng.uniform(-math.pi, math.pi))
+
+
+@pytest.mark.parametrize('known_tolerance', [0.15, 0.0])
+def test_a_scan_as_a_robot_sends_it_marks_no_phantom_beside_known_walls(known_tolerance):
+    """
+    A scan through a LaserScan message, read at a pose 3 cm and 0.1 degree off the truth.
+
+    The message's float32 angles and ranges alone move a hit on a wall's face by up to 1e-5 m,
+    and the pose and 2 cm of range noise by centimetres. With the map as ``known``
+    (known_tolerance 0.15 m) no free cell is marked; with Nav2's rule (0) hits fall in the free
+    cells before the faces (over ROS, the house's doors were inflated shut now and then, and
+    the robot hunted at them for 400 m).
+    """
+    house = load_map(ROOT / 'config' / 'maps' / 'house_door_open.yaml')
+    truth = house.obstacle_mask()
+    params = ScanParams(noise_std=0.02)
+    layer = ScanLayer(house.geometry, ObstacleLayerParams(known_tolerance=known_tolerance))
+    rng = np.random.default_rng(7)
+    f32 = np.float32
+    phantoms = set()
+    for x, y, yaw in _house_poses(truth, 40, seed=3):
+        ranges = simulate_scan(truth, house.geometry, (x, y, yaw), params, rng=rng)
+        off = rng.normal(0.0, 1.0, 2)
+        off *= 0.03 / np.hypot(*off)
+        read_at = (x + off[0], y + off[1], yaw + math.radians(0.1) * rng.choice((-1, 1)))
+        layer.update(ranges.astype(f32), f32(params.angle_min), f32(params.angle_increment),
+                     f32(params.range_min), f32(params.range_max), read_at,
+                     angle_max=f32(params.angle_max), known=truth)
+        phantoms |= set(map(tuple, np.argwhere(layer.mask & ~truth)))
+    print(f'known_tolerance {known_tolerance} m: {len(phantoms)} phantom cells')
+    if known_tolerance > 0.0:
+        assert not phantoms
+    else:
+        assert len(phantoms) > 10
+
+
+def test_a_box_the_planner_does_not_know_is_marked_beside_a_known_wall():
+    geometry, pose = _corridor()
+    known = np.zeros((10, 30), dtype=bool)
+    known[:, 20:] = True  # a wall the map shows from x = 20 m
+    truth = known.copy()
+    truth[5, 12] = truth[4, 19] = True  # two boxes it does not: in the open and at the wall
+    layer = ScanLayer(geometry, ObstacleLayerParams(obstacle_max_range=25.0,
+                                                    raytrace_max_range=25.0))
+    params = ScanParams(range_max=25.0)
+    for p in (pose, (0.5, 4.5, 0.0), (2.5, 2.5, 0.3)):
+        ranges = simulate_scan(truth, geometry, p, params)
+        layer.update(ranges, params.angle_min, params.angle_increment, params.range_min,
+                     params.range_max, p, known=known)
+    assert layer.mask[5, 12] and layer.mask[4, 19]
+    assert not (layer.mask & ~truth).any()
+
+
+def test_explained_is_the_tolerance_square_round_a_hit():
+    geometry = GridGeometry(10, 10, 0.5, -1.0, 2.0)  # cells of 0.5 m from (-1, 2)
+    known = np.zeros((10, 10), dtype=bool)
+    known[4, 6] = True  # x in [2, 2.5), y in [4, 4.5)
+    # readings from (-1, 2) to points 0.1 m left of the cell, 0.1 m left of and below its corner,
+    # inside it, 0.05 m beyond the grid, and a NaN
+    ends = [(1.9, 4.2), (1.9, 3.9), (2.2, 4.2), (3.0, 7.05)]
+    angles = np.array([math.atan2(y - 2.0, x + 1.0) for x, y in ends] + [0.0])
+    ranges = np.array([math.hypot(x + 1.0, y - 2.0) for x, y in ends] + [math.nan])
+    assert explained(known, geometry, (-1.0, 2.0), angles, ranges, 0.15).tolist() == [
+        True, True, True, False, False]
+    assert explained(known, geometry, (-1.0, 2.0), angles, ranges, 0.05).tolist() == [
+        False, False, True, False, False]
+    big = explained(known, geometry, (-1.0, 2.0), angles[:2], ranges[:2] - 1.0, 1.2)
+    assert big.tolist() == [True, True]  # a square of several cells
 
 
 def test_a_removed_box_is_cleared_by_a_later_scan():

@@ -85,8 +85,9 @@ def test_house_door_closes(house_run):
     assert house_run['code'] == 0
     assert len(summary['events_fired']) == 1, 'Door L never closed'
     assert summary['layers_unacknowledged'] == 0  # every node had every layer (issue 13)
-    # Door L closed in front of the robot: it went round through the lower rooms
-    assert summary['path_length'] > 150.0
+    # Door L closed in front of the robot: it went round through the lower rooms (155-160 m),
+    # and did not hunt (a door inflated shut by phantom scan cells now and then: 195-591 m)
+    assert 150.0 < summary['path_length'] < 190.0
     assert house_run['outputs']['record'][0] == 0, 'the recorder did not close the bag'
     # forward by default (issue 9): when Door L closes the car turns round and drives forward
     share = compare.read_run(house_run['bag']).reverse_share

@@ -240,7 +240,8 @@ class Simulation:
         ranges = simulate_scan(self.truth.raw_mask(), self.world.geometry, (x, y, yaw), scan,
                                rng=self.rng)
         summary = self.layer.update(ranges, scan.angle_min, scan.angle_increment,
-                                    scan.range_min, scan.range_max, (x, y, yaw))
+                                    scan.range_min, scan.range_max, (x, y, yaw),
+                                    known=self.world.known_mask)
         self.sensing['scans'] += 1
         self.sensing['skipped'] += summary.skipped
         if summary.changed:

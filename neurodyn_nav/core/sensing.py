@@ -113,17 +113,23 @@ class ObstacleLayerParams:
     #                                  faults; the simulated lidar here sends it only for no
     #                                  return, and with false a box removed in the open, with
     #                                  nothing behind it, would never be cleared)
+    known_tolerance: float = 0.15    # [m] a reading that ends this close to an obstacle the
+    #                                  planner already holds (map, obstacles layer) is that
+    #                                  obstacle and marks nothing (not in Nav2; 0: Nav2's rule).
+    #                                  On 1 m cells a wall hit that a pose 1 cm off puts in front
+    #                                  of the face marked a free cell, inflated into a door
+    #                                  (docs/ros.md, "The scan")
 
     def validate(self) -> 'ObstacleLayerParams':
         """Raise ValueError naming the first field out of range; return self."""
         for name in ('obstacle_max_range', 'obstacle_min_range', 'raytrace_max_range',
-                     'raytrace_min_range'):
+                     'raytrace_min_range', 'known_tolerance'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    math.isnan(value) or value < 0.0 or (name.endswith('min_range')
+                    math.isnan(value) or value < 0.0 or (name.endswith(('min_range', 'tolerance'))
                                                          and math.isinf(value)):
-                raise ValueError(f'{name} must be a number >= 0 (a min range finite), got '
-                                 f'{value!r}')
+                raise ValueError(f'{name} must be a number >= 0 (a min range and the tolerance '
+                                 f'finite), got {value!r}')
         for low, high in (('obstacle_min_range', 'obstacle_max_range'),
                           ('raytrace_min_range', 'raytrace_max_range')):
             if getattr(self, low) > getattr(self, high):
@@ -318,6 +324,37 @@ def simulate_scan(mask: np.ndarray, geometry: GridGeometry, pose: Sequence[float
     return ranges
 
 
+def explained(known: np.ndarray, geometry: GridGeometry, origin: Sequence[float],
+              angles: np.ndarray, ranges: np.ndarray, tolerance: float) -> np.ndarray:
+    """
+    Return, per reading, whether it ends within ``tolerance`` [m] of a ``known`` obstacle cell.
+
+    Reading ``i`` ends at ``origin + ranges[i] * (cos, sin)(angles[i])`` [m, rad]; it is
+    explained when the square of half-side ``tolerance`` round that point overlaps a cell of
+    ``known`` (bool ``[iy, ix]``). Readings that are not finite are never explained.
+    """
+    ranges = np.asarray(ranges, dtype=float)
+    finite = np.isfinite(ranges)
+    r = np.where(finite, ranges, 0.0)
+    res = geometry.resolution
+    hx = (origin[0] - geometry.origin_x + r * np.cos(angles)) / res  # [cells]
+    hy = (origin[1] - geometry.origin_y + r * np.sin(angles)) / res
+    t = tolerance / res
+    lo_x, hi_x = np.floor(hx - t).astype(np.int64), np.floor(hx + t).astype(np.int64)
+    lo_y, hi_y = np.floor(hy - t).astype(np.int64), np.floor(hy + t).astype(np.int64)
+    out = np.zeros(ranges.shape, dtype=bool)
+    span = int(math.floor(2.0 * t)) + 1  # cells a side of the square can overlap
+    for dx in range(span + 1):
+        ix = lo_x + dx
+        for dy in range(span + 1):
+            iy = lo_y + dy
+            inside = (ix <= hi_x) & (iy <= hi_y) & (ix >= 0) & (ix < geometry.nx) & \
+                (iy >= 0) & (iy < geometry.ny)
+            cell = (np.clip(iy, 0, geometry.ny - 1), np.clip(ix, 0, geometry.nx - 1))
+            out |= inside & known[cell]
+    return out & finite
+
+
 class ScanLayer:
     """
     A layer of sensed obstacle cells over ``geometry``, updated scan by scan (Nav2's rules).
@@ -349,16 +386,18 @@ class ScanLayer:
 
     def update(self, ranges: Sequence[float], angle_min: float, angle_increment: float,
                range_min: float, range_max: float, sensor_pose: Sequence[float], *,
-               angle_max: Optional[float] = None) -> ScanSummary:
+               angle_max: Optional[float] = None,
+               known: Optional[np.ndarray] = None) -> ScanSummary:
         """
         Clear, then mark, the cells of one scan; return a :class:`ScanSummary`.
 
         ``ranges`` [m] as sensor_msgs/LaserScan: reading ``i`` at ``angle_min + i *
         angle_increment`` [rad] from the heading of ``sensor_pose`` (x, y, yaw) [m, rad] in the
         map frame, valid within ``[range_min, range_max]``; ``angle_max`` [rad], when given, must
-        be the last reading's angle within an increment (drivers count the ends differently). A
-        bad scan raises ValueError and leaves the layer as it was; a bad reading is skipped and
-        counted.
+        be the last reading's angle within an increment (drivers count the ends differently).
+        ``known``: the obstacle cells the planner already holds, bool ``[iy, ix]``; a reading
+        that ends within ``known_tolerance`` of one marks nothing (:func:`explained`). A bad scan
+        raises ValueError and leaves the layer as it was; a bad reading is skipped and counted.
         """
         ranges = np.asarray(ranges, dtype=float)
         if ranges.ndim != 1 or ranges.size == 0:
@@ -414,6 +453,11 @@ class ScanLayer:
         reading = np.where(no_return, np.inf, ranges) / res  # [cells]; inf: no return
         marks = good & ~no_return & (ranges >= p.obstacle_min_range) & \
             (ranges <= p.obstacle_max_range) if p.marking else np.zeros_like(good)
+        if known is not None and p.known_tolerance > 0.0:
+            known = _check_mask(known, self.geometry, 'known')
+            angles = yaw + angle_min + angle_increment * np.arange(ranges.size)
+            marks = marks & ~explained(known, self.geometry, (x, y), angles,
+                                       np.where(marks, ranges, 0.0), p.known_tolerance)
         clears = good if p.clearing else np.zeros_like(good)
         clear_end = np.minimum(reading, p.raytrace_max_range / res)
         end = reading + _ON_EDGE  # a cell entered before this is one the reading passed into

@@ -337,6 +337,11 @@ class World:
         """Cells of the sensed layer (not inflated)."""
         return self._sensed
 
+    @property
+    def known_mask(self):
+        """Obstacle cells of the map and the dynamic layer (not inflated, not sensed)."""
+        return (self._static & ~self._removed) | self._added
+
     def raw_mask(self):
         """Obstacle cells before inflation: ``(static and not removed) or added or sensed``."""
         if self._raw is None:

@@ -233,6 +233,8 @@ LAYER_DESCRIPTIONS = {
     'marking': 'readings mark obstacles',
     'clearing': 'rays clear obstacles they pass through (never a map or obstacles-layer cell)',
     'inf_is_valid': '+inf (no return) clears up to raytrace_max_range',
+    'known_tolerance': 'a reading that ends this close to a map or obstacles-layer cell is that '
+                       'cell and marks nothing (0: mark every reading, as Nav2) [m]',
 }
 
 

@@ -166,7 +166,8 @@ class PlannerNode(ManagedNode):
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
         self._pose = PoseInput(self, params, self._time, map_frame=self._frame,
-                               check=self._off_map)
+                               check=self._off_map, on_pose=self._on_pose)
+        self._pending_scan = None  # (scan, stamp [s]) that waits for the odometry of its stamp
         scan_topic = params.declare(
             'scan_topic', 'scan', 'sensor_msgs/LaserScan whose hits mark obstacles and whose '
             "rays clear them (Nav2's obstacle layer; '' for none)")
@@ -286,7 +287,27 @@ class PlannerNode(ManagedNode):
                              'sensor at the reference point: there is no tf here)')
             log.error(f'ignoring {self._problem}', throttle_duration_sec=5.0)
             return
-        pose = self._pose.pose_at(self._time.of(msg.header, 'scan'))
+        stamp = self._time.of(msg.header, 'scan')
+        if self._pose.ahead(stamp):
+            # as tf2's message filter in Nav2: the scan waits for the pose of its stamp (the
+            # newest pose, a tick behind, is 4 cm off at 4 m/s)
+            self._pending_scan = (msg, stamp)
+            return
+        self._apply_scan(msg, stamp)
+
+    def _on_pose(self, pose) -> None:
+        """Apply the scan that waited for odometry at its stamp, once it has come."""
+        if self._pending_scan is not None and pose[3] >= self._pending_scan[1]:
+            msg, stamp = self._pending_scan
+            self._pending_scan = None
+            self._apply_scan(msg, stamp)
+
+    def _apply_scan(self, msg: LaserScan, stamp: float) -> None:
+        world = self._planner.world
+        log = self.get_logger()
+        if world is None:
+            return
+        pose = self._pose.pose_at(stamp)
         if pose is None:
             log.debug('scan: no robot pose at its stamp yet')
             return
@@ -295,7 +316,7 @@ class PlannerNode(ManagedNode):
         try:
             summary = self._scan_layer.update(
                 msg.ranges, msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max,
-                pose, angle_max=msg.angle_max)
+                pose, angle_max=msg.angle_max, known=world.known_mask)
         except ValueError as error:
             self._problem = f'scan: {error}'
             log.error(f'ignoring scan: {error}; keeping the sensed layer',

@@ -115,6 +115,11 @@ class PoseInput:
             return newest[:3]
         return odom if estimator.passthrough else compose(estimator.correction, odom)
 
+    def ahead(self, stamp: float) -> bool:
+        """Return True when ``stamp`` [s] is past the newest odometry, by ``pose_tolerance``."""
+        newest = self.estimator.pose()
+        return newest is not None and 0.0 < stamp - newest[3] <= self.estimator.params.tolerance
+
     def pose(self):
         """Return ``(x, y, yaw, stamp [s])`` in the map frame, or None (see :attr:`why_not`)."""
         return self.estimator.pose()
