@@ -57,13 +57,14 @@ figures: build
 	$(ACTIVATE) && python -m neurodyn_nav figures --out docs/figures
 
 # Long tests of faults and load (docs/robustness.md, parts 3 and 4), recorders killed 20 times
-# per storage and under the load (docs/bags.md, "A killed recorder"), and the house on simulated
-# time at 1x and 4x (docs/ros.md, "Time"): not part of `make test`.
+# per storage and under the load (docs/bags.md, "A killed recorder"), the house on simulated
+# time at 1x and 4x (docs/ros.md, "Time"), the planner's latency and CPU on the wall clock and the
+# demo's bag reproduced (docs/bags.md): not part of `make test`.
 # NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
 faults: build
 	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider -m long \
 	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_sim_time.py \
-	  test/test_bag_kill_long.py
+	  test/test_bag_kill_long.py test/test_ros_latency.py test/test_reproduce.py
 
 # The soak, then one recording of the running system for RECORD_MINUTES (file size per minute,
 # the recorder's memory, the messages lost; docs/bags.md): `make soak SOAK_RUNS=0` for it alone.

@@ -73,6 +73,7 @@ def test_the_demo_bag_holds_every_input(demo_bag):
                               == (qos.reliability, qos.durability) for offer in offers), name
 
 
+@pytest.mark.long  # make faults: make test reproduces the house (test_ros_closed_loop.py)
 def test_reproduce_the_demo_run(demo_bag, tmp_path):
     out = tmp_path / 'reproduced'
     done = subprocess.run(executable('neurodyn-nav') + ['reproduce', str(demo_bag), '--out',

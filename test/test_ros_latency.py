@@ -28,9 +28,11 @@ import rclpy
 from ros_nav import boxes_msg, map_msg, MAPS, PARAMS, Probe, spin_for, spin_until, start_node
 from ros_util import stop
 
-# Real processes in real time on a 2-core machine: a test that misses a deadline once is run
-# again once (pytest-rerunfailures); a second miss fails.
-pytestmark = pytest.mark.flaky(reruns=1, reruns_delay=2)
+# Wall-clock figures of a real process: a measurement (`make bench` prints them), run by
+# `make faults`, not by `make test` (issue 25: no wall-clock pass/fail bounds in make test). Real
+# processes in real time on a 2-core machine: a test that misses a deadline once is run again once
+# (pytest-rerunfailures); a second miss fails.
+pytestmark = [pytest.mark.long, pytest.mark.flaky(reruns=1, reruns_delay=2)]
 
 TRIALS = 20  # loose bounds here; `neurodyn-nav bench` measures 50 trials (issue 10)
 MAP = 'house_door_closed'
