@@ -18,10 +18,11 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from lattice_dijkstra import shortest_path_length  # noqa: E402, I100
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-#: The shipped scenarios the map tells the whole truth of: one with hidden_obstacles needs the
-#: scan (RunOptions.sensing) and is the control case without it (test/test_core_sensing.py).
+#: The shipped scenarios the map tells the whole truth of and where nothing moves: one with
+#: hidden_obstacles needs the scan (RunOptions.sensing) and is the control case without it
+#: (test/test_core_sensing.py); the moving ones need time (test/test_core_motion.py).
 SCENARIOS = [path for path in sorted((ROOT / 'config' / 'scenarios').glob('*.yaml'))
-             if not load_scenario(path).hidden_obstacles]
+             if not load_scenario(path).hidden_obstacles and not load_scenario(path).moves]
 
 
 def _length(poses):

@@ -271,6 +271,24 @@ class Planner:
         self.halt = None
         self._visits.clear()
 
+    def move_goal(self, x, y, yaw=None):
+        """
+        Move the goal to (x, y, yaw) as one goal that walks (a target that moves, the paper's).
+
+        The target input moves and the landscape is kept: no cold start, the hunting count and a
+        caught (reached) state stay. A goal in the same cell only updates the point the last
+        metres and the tolerances aim at. Raises GoalError (off the map, in an obstacle: the
+        goal stays where it was); with no goal yet it is :meth:`set_goal`.
+        """
+        if self.goal is None or self.field is None:
+            return self.set_goal(x, y, yaw)
+        g = self.field.geometry
+        if g.cell_of(x, y) != g.cell_of(self.goal[0], self.goal[1]) or yaw is not None and (
+                self.goal[2] is None or
+                self.field.heading_bin(yaw) != self.field.heading_bin(self.goal[2])):
+            self.field.set_target(x, y, yaw)
+        self.goal = (float(x), float(y), None if yaw is None else float(yaw))
+
     def cancel_goal(self):
         """Drop the goal: status CANCELLED, the robot stops, until a new goal comes."""
         if self.field is not None:

@@ -28,11 +28,12 @@ from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as plan_states
 from neurodyn_nav.core.field import FieldParams, GoalError
 from neurodyn_nav.core.footprint import Footprint
+from neurodyn_nav.core.motion import LOOKAHEAD, Motion, RATE
 from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.robot import CarParams, CarState, step
 from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer, ScanParams, simulate_scan
 from neurodyn_nav.core.tracking import tracking_metrics, TrackingController, TrackingParams
-from neurodyn_nav.core.world import load_map, World
+from neurodyn_nav.core.world import FREE, load_map, OCCUPIED, World
 import numpy as np
 
 
@@ -174,7 +175,8 @@ class Simulation:
         #: the true world, in which collisions are judged and the lidar scans: the planner's
         #: world itself unless there are hidden obstacles or a sensed layer
         self.truth = self.world
-        if scenario.hidden_obstacles or scan is not None:
+        if scenario.hidden_obstacles or scan is not None or scenario.moving_obstacles or \
+                scenario.periodic_obstacles:
             self.truth = World(self.world.static_map, robot_radius=0.0,
                                unknown_is_obstacle=self.planner.unknown_is_obstacle)
             self.truth.set_dynamic(self.hidden)
@@ -200,6 +202,49 @@ class Simulation:
         self.events = loop.ScenarioEvents(scenario, self.world.geometry)
         self.counter = loop.CellCounter(self.world.geometry, start.x, start.y)
         self.fired = self.events.fired
+        #: the scenario's moving boxes and goal (core/motion.py): where they are (the truth) and
+        #: what the planner is given (the boxes swept over ``lookahead`` [s])
+        self.motion = Motion.of(scenario, geometry)
+        self.lookahead = LOOKAHEAD
+        self.moving_true = self.moving_seen = np.zeros((geometry.ny, geometry.nx), dtype=bool)
+        self.moving_clearance = math.inf  # [m] the car's nearest approach to a moving box
+
+    def _layers(self):
+        """Give the planner the events' and the moving layer, the truth the boxes as they are."""
+        data = np.where(self.events.layer | self.moving_seen, OCCUPIED, FREE).astype(np.int8)
+        blocked = self.planner.set_obstacles(data, self.world.geometry)
+        if self.truth is not self.world:
+            self.truth.set_dynamic(self.events.layer | self.hidden | self.moving_true)
+        return blocked
+
+    def move(self, t):
+        """
+        Move the scenario's boxes, doors and goal to time ``t`` [s] (:class:`Motion`).
+
+        The planner gets the boxes swept over :attr:`lookahead` (as the obstacles topic does in
+        the nodes) and the goal by :meth:`Planner.move_goal`; a goal the obstacles cover is kept
+        where it was. Returns the notes of what could not be applied.
+        """
+        notes = []
+        if self.motion.boxes:
+            self.moving_true = self.motion.layer(t)
+            self.moving_seen = self.motion.layer(t, lookahead=self.lookahead)
+            self._layers()
+        goal = self.motion.goal(t)
+        if goal is not None:
+            try:
+                self.planner.move_goal(*goal)
+                self.goal = type(self.goal)(*goal)
+            except GoalError as error:
+                notes.append(str(error))
+        return notes
+
+    def clearance(self, x, y, t):
+        """Return the distance [m] from (x, y) to the nearest moving box at ``t`` (inf: none)."""
+        best = math.inf
+        for x0, y0, x1, y1 in self.motion.boxes_at(t):
+            best = min(best, math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)))
+        return best
 
     def fire_events(self, x, y, steps):
         """
@@ -212,10 +257,8 @@ class Simulation:
         fired = self.events.fire(x, y, steps, static_mask=self.world.static_mask)
         for _, event, note in fired:
             if event.add_obstacles or event.remove_obstacles:
-                if self.planner.set_obstacles(self.events.layer_data(), self.world.geometry):
+                if self._layers():
                     note['error'] = plan_states.GOAL_BLOCKED
-                if self.truth is not self.world:
-                    self.truth.set_dynamic(self.events.layer | self.hidden)
             if event.goal is not None:
                 try:
                     self.planner.set_goal(event.goal.x, event.goal.y, event.goal.yaw)
@@ -274,6 +317,10 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
                      robot_radius=clearance(scenario, options), planning_resolution=resolution,
                      scan=scan, obstacle_layer=options.obstacle_layer)
     if options.tracking == 'none':
+        if scenario.moves:
+            raise ValueError(f'{scenario.path}: moving obstacles or a moving goal need the closed '
+                             "loop (tracking 'neural' or 'conventional'): the lattice run has no "
+                             'time')
         result = _run_lattice(sim, options)
     else:
         result = _run_tracking(sim, options, tracking_params, car_params)
@@ -384,12 +431,17 @@ def _run_tracking(sim, options, tracking_params, car_params):
     collided = reached = unreachable = False
     t, next_cycle, travelled, cycles, recoveries = 0.0, 0.0, 0.0, 0, 0
     next_scan = 0.0  # [s] with sensing
+    next_move = 0.0  # [s] with moving things
+    struck = False  # a moving box or a door came onto the car (it did not drive into it)
     backup = None  # loop.BackUp while recovering
     limit = _max_updates(sim, options)
     max_time = options.max_time or (limit * options.cycle_period / options.cycle_updates)
     scenario_limit = sim.scenario.max_steps or options.max_steps
     while t < max_time and field.iterations < limit and \
             not loop.timed_out(sim.counter.steps, scenario_limit, t, None):
+        if sim.motion.active and t >= next_move - 1e-9:
+            next_move += 1.0 / RATE
+            sim.move(t)
         if sim.layer is not None and t >= next_scan - 1e-9:
             next_scan += 1.0 / sim.scan_params.rate
             sim.sense(state.x, state.y, state.yaw)
@@ -401,8 +453,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
             if status.state == plan_states.REACHED:
                 reached = True
                 break
-            if status.state == plan_states.UNREACHABLE:
-                unreachable = True
+            if status.state == plan_states.UNREACHABLE and not sim.motion.boxes:
+                unreachable = True  # with boxes that move, the car waits: they may open the way
                 break
             if backup is not None:
                 pass  # recovering: the controller drives the back-up until it is done
@@ -434,9 +486,15 @@ def _run_tracking(sim, options, tracking_params, car_params):
         commands.append([travelled, command.u1, command.u2_raw, command.u2])
         errors.append([t, command.u1, command.u2_raw, command.lateral_error])
         sim.fire_events(state.x, state.y, sim.counter.update(state.x, state.y))
+        if sim.motion.boxes:
+            sim.moving_clearance = min(sim.moving_clearance, sim.clearance(state.x, state.y, t))
         if loop.judge(sim.truth, state.x, state.y, state.yaw, None,
                       footprint=options.footprint) == loop.COLLIDED:
             collided = True
+            # a box or door that came onto the car is counted apart (issue 21, point 4): the
+            # car's pose before its step is inside it too, so the car did not drive in
+            struck = bool(sim.moving_true.any()) and loop.collides(
+                sim.truth, previous.x, previous.y, previous.yaw, options.footprint)
             break
     if poses:
         poses.insert(0, field.pose_of(field.neuron_of(start.x, start.y, start.yaw)))
@@ -454,4 +512,17 @@ def _run_tracking(sim, options, tracking_params, car_params):
         'trajectory': [[round(v, 5) for v in row] for row in trajectory],
         'commands': [[round(v, 6) for v in row[:3]] for row in commands],
         'tracking_metrics': {k: round(v, 6) for k, v in metrics.items()},
+        **_motion_result(sim, reached, collided and struck, t),
     }
+
+
+def _motion_result(sim, reached, struck, t):
+    """Return what a run with moving things adds to its result (nothing without them)."""
+    out = {}
+    if sim.motion.moving_goal is not None:
+        out['caught'] = reached
+        out['time_to_catch_s'] = round(t, 4) if reached else None
+    if sim.motion.boxes:
+        out['struck'] = struck
+        out['moving_clearance'] = round(sim.moving_clearance, 4)
+    return out

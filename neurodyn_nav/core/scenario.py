@@ -18,12 +18,28 @@ The format (a contract other tools rely on; docs/scenarios.md)::
         add_obstacles: [[x0, y0, x1, y1]]              # boxes, metres, cells inclusive
         remove_obstacles: [[x0, y0, x1, y1]]
         goal: {x: 60.0, y: 10.0}
+    moving_obstacles:                     # optional: boxes on polylines (core/motion.py)
+      - size: [2.0, 2.0]                  # [m] width (x), height (y), centred on the path
+        path: [[20.0, 5.0], [20.0, 25.0]] # [m] waypoints, from the first at t = 0
+        speed: 0.5                        # [m/s]
+        mode: back_and_forth              # or once, loop (default back_and_forth)
+        appear: 0.0                       # optional [s]: there from, and gone from
+        disappear: 60.0
+    periodic_obstacles:                   # optional: doors that close and open
+      - box: [44.0, 62.0, 45.9, 68.9]     # [m]
+        period: 20.0                      # [s]
+        closed_for: 8.0                   # [s] of each period, from phase (default 0)
+    moving_goal:                          # optional: the goal walks (goal may be left out:
+      path: [[15.0, 22.0], [40.0, 22.0]]  # it starts at the first waypoint)
+      speed: 0.3
+      mode: once
 """
 
 from dataclasses import dataclass, field
 import math
 import pathlib
 
+from neurodyn_nav.core.motion import MODES, MovingBox, MovingGoal, PeriodicBox, Track
 import yaml
 
 
@@ -79,6 +95,14 @@ class Scenario:
     max_steps: int = None
     events: tuple = field(default_factory=tuple)
     hidden_obstacles: tuple = ()  # boxes (x0, y0, x1, y1) [m] of the true world, not on the map
+    moving_obstacles: tuple = ()  # core.motion.MovingBox
+    periodic_obstacles: tuple = ()  # core.motion.PeriodicBox
+    moving_goal: MovingGoal = None
+
+    @property
+    def moves(self) -> bool:
+        """Return True when something in the scenario moves (boxes, doors, the goal)."""
+        return bool(self.moving_obstacles or self.periodic_obstacles or self.moving_goal)
 
 
 def _number(value, where):
@@ -148,6 +172,74 @@ def _event(value, where):
                  goal=_pose(value['goal'], f'{where}.goal') if 'goal' in value else None)
 
 
+def _track(value, where):
+    value = _mapping(value, where, ('path', 'speed', 'mode', 'size', 'appear', 'disappear',
+                                    'yaw'))
+    for key in ('path', 'speed'):
+        if key not in value:
+            raise ScenarioError(f'{where}: missing field {key!r}')
+    points = value['path']
+    if not isinstance(points, list) or len(points) < 2 or not all(
+            isinstance(p, list) and len(p) == 2 for p in points):
+        raise ScenarioError(f'{where}.path: must be a list of 2 or more waypoints [x, y], got '
+                            f'{points!r}')
+    points = tuple((_number(p[0], f'{where}.path[{i}]'), _number(p[1], f'{where}.path[{i}]'))
+                   for i, p in enumerate(points))
+    speed = _number(value['speed'], f'{where}.speed')
+    mode = value.get('mode', 'back_and_forth')
+    if mode not in MODES:
+        raise ScenarioError(f'{where}.mode: must be one of {list(MODES)}, got {mode!r}')
+    try:
+        return Track(points, speed, mode)
+    except ValueError as error:
+        raise ScenarioError(f'{where}: {error}') from None
+
+
+def _moving_box(value, where):
+    value = _mapping(value, where, ('size', 'path', 'speed', 'mode', 'appear', 'disappear'))
+    if 'size' not in value:
+        raise ScenarioError(f"{where}: missing field 'size'")
+    size = value['size']
+    if not (isinstance(size, list) and len(size) == 2):
+        raise ScenarioError(f'{where}.size: must be [width, height] [m], got {size!r}')
+    size = tuple(_number(v, f'{where}.size') for v in size)
+    appear = _number(value.get('appear', 0.0), f'{where}.appear')
+    disappear = value.get('disappear')
+    disappear = math.inf if disappear is None else _number(disappear, f'{where}.disappear')
+    try:
+        return MovingBox(size, _track(value, where), appear, disappear)
+    except ValueError as error:
+        raise ScenarioError(f'{where}: {error}') from None
+
+
+def _periodic_box(value, where):
+    value = _mapping(value, where, ('box', 'period', 'closed_for', 'phase'))
+    for key in ('box', 'period', 'closed_for'):
+        if key not in value:
+            raise ScenarioError(f'{where}: missing field {key!r}')
+    box = _boxes([value['box']], f'{where}.box')[0]
+    try:
+        return PeriodicBox(box, _number(value['period'], f'{where}.period'),
+                           _number(value['closed_for'], f'{where}.closed_for'),
+                           _number(value.get('phase', 0.0), f'{where}.phase'))
+    except ValueError as error:
+        raise ScenarioError(f'{where}: {error}') from None
+
+
+def _moving_goal(value, where):
+    value = _mapping(value, where, ('path', 'speed', 'mode', 'yaw'))
+    yaw = value.get('yaw')
+    return MovingGoal(_track(value, where),
+                      None if yaw is None else _number(yaw, f'{where}.yaw'))
+
+
+def _list(spec, key):
+    value = spec.get(key, []) or []
+    if not isinstance(value, list):
+        raise ScenarioError(f'{key}: must be a list, got {value!r}')
+    return value
+
+
 def load_scenario(path):
     """Parse a scenario file; raise ScenarioError naming the file, the field and the fault."""
     path = pathlib.Path(path)
@@ -158,12 +250,19 @@ def load_scenario(path):
     except yaml.YAMLError as error:
         raise ScenarioError(f'{path}: not valid YAML: {error}') from None
     allowed = ('name', 'map', 'headings', 'robot_radius', 'start', 'goal', 'max_steps', 'events',
-               'hidden_obstacles')
+               'hidden_obstacles', 'moving_obstacles', 'periodic_obstacles', 'moving_goal')
     try:
         spec = _mapping(spec, 'scenario', allowed)
-        for key in ('map', 'start', 'goal'):
+        for key in ('map', 'start') + (() if spec.get('moving_goal') else ('goal',)):
             if key not in spec:
                 raise ScenarioError(f'missing field {key!r}')
+        moving_goal = _moving_goal(spec['moving_goal'], 'moving_goal') \
+            if spec.get('moving_goal') is not None else None
+        if moving_goal is not None and 'goal' in spec:
+            raise ScenarioError('give goal or moving_goal, not both (a moving goal starts at its '
+                                'first waypoint)')
+        goal = _pose(spec['goal'], 'goal') if moving_goal is None else \
+            Pose(*moving_goal.at(0.0))
         if not isinstance(spec['map'], str) or not spec['map']:
             raise ScenarioError(f"map: must be a path to a map_server YAML, got {spec['map']!r}")
         map_path = (path.parent / spec['map']).resolve()
@@ -189,9 +288,13 @@ def load_scenario(path):
         return Scenario(
             name=str(spec.get('name', path.stem)), path=path, map_path=map_path,
             start=_pose(spec['start'], 'start', yaw_required=True),
-            goal=_pose(spec['goal'], 'goal'), headings=headings, robot_radius=radius,
-            max_steps=max_steps,
+            goal=goal, headings=headings, robot_radius=radius, max_steps=max_steps,
             events=tuple(_event(e, f'events[{i}]') for i, e in enumerate(events)),
-            hidden_obstacles=hidden)
+            hidden_obstacles=hidden,
+            moving_obstacles=tuple(_moving_box(v, f'moving_obstacles[{i}]')
+                                   for i, v in enumerate(_list(spec, 'moving_obstacles'))),
+            periodic_obstacles=tuple(_periodic_box(v, f'periodic_obstacles[{i}]')
+                                     for i, v in enumerate(_list(spec, 'periodic_obstacles'))),
+            moving_goal=moving_goal)
     except ScenarioError as error:
         raise ScenarioError(f'{path}: {error}') from None
