@@ -5,6 +5,7 @@ import math
 import matplotlib
 
 matplotlib.use('Agg')
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -60,6 +61,28 @@ def draw_start_goal(ax, start, goal):
     ax.plot(goal[0], goal[1], '*', color='gold', ms=14, mec='k', label='goal')
 
 
+def draw_motion(ax, sim, end):
+    """Draw the moving boxes' and the moving goal's tracks up to ``end`` [s], the boxes then."""
+    motion = sim.motion
+    if not motion.active:
+        return
+    times = np.linspace(0.0, end, max(2, int(end * 10.0) + 1))
+    for i, item in enumerate(motion.boxes):
+        track = getattr(item, 'track', None)
+        if track is not None:
+            xy = np.array([track.at(t) for t in times])
+            ax.plot(xy[:, 0], xy[:, 1], ':', color='red', lw=1.0,
+                    label='moving boxes (centres)' if i == 0 else None)
+        box = item.box_at(end)
+        if box is not None:
+            ax.add_patch(matplotlib.patches.Rectangle(
+                (box[0], box[1]), box[2] - box[0], box[3] - box[1], fill=False, ec='red',
+                lw=1.5))
+    if motion.moving_goal is not None:
+        xy = np.array([motion.moving_goal.at(t)[:2] for t in times])
+        ax.plot(xy[:, 0], xy[:, 1], ':', color='gold', lw=1.5, label='moving goal')
+
+
 def plot_run(result, out_path):
     """
     Write the figure of a run result (from :func:`neurodyn_nav.core.runner.run`).
@@ -89,6 +112,7 @@ def plot_run(result, out_path):
         traj = np.asarray(result['trajectory'])
         ax.plot(traj[:, 1], traj[:, 2], '-', color='magenta', lw=1.0, label='robot')
     draw_start_goal(ax, result['start'], result['goal'])
+    draw_motion(ax, sim, result.get('time_s') or 0.0)
     for event in result.get('events', []):
         ax.plot(event['at'][0], event['at'][1], 'x', color='red', ms=10, mew=2)
     status = 'reached' if result['reached'] else (

@@ -83,6 +83,11 @@ class ScenarioDriver(Node):
             occupancy = load_map(self._scenario.map_path)
         except (ScenarioError, MapError) as error:
             raise ParameterError(str(error)) from None
+        if self._scenario.moves:
+            raise ParameterError(
+                f'{path}: moving obstacles and moving goals run headless for now '
+                '(neurodyn-nav run FILE.yaml --tracking neural; docs/scenarios.md, "Moving '
+                'things"): this driver does not stream them yet')
         self._world = World(occupancy)  # the referee's world: static map + the events' layer
         self._events = loop.ScenarioEvents(self._scenario, self._world.geometry)
         self._map_msg = convert.grid_to_msg(occupancy.data, occupancy.geometry,
