@@ -132,14 +132,14 @@ class Probe:
 
     def _on_odom(self, msg) -> None:
         p = msg.pose.pose
-        yaw = 2.0 * math.atan2(p.orientation.z, p.orientation.w)
+        yaw = convert.quaternion_to_yaw(p.orientation)
         self.odom.append((time.monotonic(), p.position.x, p.position.y, yaw,
                           msg.twist.twist.linear.x))
 
     def _on_command(self, msg) -> None:
         p = msg.pose
         self.commands.append((time.monotonic(), p.position.x, p.position.y,
-                              2.0 * math.atan2(p.orientation.z, p.orientation.w)))
+                              convert.quaternion_to_yaw(p.orientation)))
 
     def _on_plan(self, msg) -> None:
         poses = np.array([[s.pose.position.x, s.pose.position.y] for s in msg.poses])

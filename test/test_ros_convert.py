@@ -26,3 +26,18 @@ def test_zero_quaternion_means_any_heading_and_nan_is_refused():
     assert quaternion_to_yaw(Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)) is None
     with pytest.raises(ValueError, match='non-finite'):
         quaternion_to_yaw(Quaternion(z=float('nan'), w=1.0))
+
+
+@pytest.mark.parametrize('q', [(0.0, 0.0, 1.0, 1.0), (0.1, -0.2, 0.7, 0.4), (0, 0, 0, 0),
+                               (0.0, 0.0, -1e-200, 3e-200)])
+def test_the_bag_tools_read_an_orientation_as_the_nodes_do(q):
+    """One helper (core/quaternion.py): bag/compare once gave 2.034 rad for {z: 1, w: 1}."""
+    from neurodyn_nav.bag import compare
+    from types import SimpleNamespace
+    pose = SimpleNamespace(position=SimpleNamespace(x=1.0, y=2.0),
+                           orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]))
+    node = quaternion_to_yaw(Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                        w=float(q[3])))
+    assert compare._pose(pose) == (1.0, 2.0, node)
+    if q == (0.0, 0.0, 1.0, 1.0):
+        assert math.isclose(node, math.pi / 2)

@@ -17,6 +17,7 @@ import pathlib
 from neurodyn_nav.bag import common
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.planner import REACHED, within_goal
+from neurodyn_nav.core.quaternion import yaw_from_quaternion
 import numpy as np
 import yaml
 
@@ -25,13 +26,11 @@ _RENAMED = {'goal_tolerance': 'xy_goal_tolerance', 'goal_yaw_tolerance': 'yaw_go
 _SAME_GOAL = 1e-3  # [m] a planner status is about a goal this close to it
 
 
-def _yaw(orientation) -> float:
-    q = orientation
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def _pose(pose) -> tuple:
-    return (pose.position.x, pose.position.y, _yaw(pose.orientation))
+def _pose(pose, *, any_yaw=None) -> tuple:
+    """Return (x, y, yaw) of a Pose; the all-zero quaternion gives ``any_yaw``."""
+    q = pose.orientation
+    yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
+    return (pose.position.x, pose.position.y, any_yaw if yaw is None else yaw)
 
 
 @dataclasses.dataclass
@@ -216,15 +215,14 @@ def read_run(path) -> Run:
                 msg = store.deserialize_cdr(data, connection.msgtype)
             except Exception:  # a message that does not match its type: leave it out
                 continue
-            if name == 'goal_pose':
-                x, y, yaw = _pose(msg.pose)
-                has_yaw = any((msg.pose.orientation.x, msg.pose.orientation.y,
-                               msg.pose.orientation.z, msg.pose.orientation.w))
-                run.goals.append((t, x, y, yaw if has_yaw else None))
-            elif name == 'initialpose':
-                run.initial_poses.append((t, *_pose(msg.pose.pose)))
-            elif name == 'odom':
-                run.odom.append((t, *_pose(msg.pose.pose)))
+            if name in ('goal_pose', 'initialpose', 'odom'):
+                try:  # the all-zero quaternion: a goal of any heading, else yaw 0
+                    pose = _pose(msg.pose) if name == 'goal_pose' else \
+                        _pose(msg.pose.pose, any_yaw=0.0)
+                except ValueError:  # a non-finite orientation: left out, as the nodes refuse it
+                    continue
+                {'goal_pose': run.goals, 'initialpose': run.initial_poses,
+                 'odom': run.odom}[name].append((t, *pose))
             elif name == 'collision':
                 if msg.data and run.collided_at is None:
                     run.collided_at = t

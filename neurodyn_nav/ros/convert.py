@@ -12,6 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from neurodyn_nav.core import planner as states
+from neurodyn_nav.core.quaternion import quaternion_from_yaw, yaw_from_quaternion
 from neurodyn_nav.core.world import GridGeometry, MapError, OccupancyMap, occupied_cells
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,29 +42,13 @@ _LEVELS = {
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
     """Return the quaternion of a rotation by ``yaw`` [rad] about +z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+    x, y, z, w = quaternion_from_yaw(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def quaternion_to_yaw(q) -> float:
-    """
-    Return the yaw [rad] of quaternion ``q``, or None for the all-zero quaternion.
-
-    The all-zero quaternion (not a rotation) is this package's "any heading" (goal_pose). A
-    quaternion that is not of unit length (``{z: 1, w: 1}`` typed by hand) gives the yaw of its
-    normalised rotation, as tf2 does.
-
-    :raises ValueError: if a component is not finite.
-    """
-    values = (q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f'orientation has a non-finite component {values}')
-    if not any(values):
-        return None
-    # scaled by the largest component first: 1e154 or 1e-200 components neither overflow to
-    # inf - inf = nan nor underflow to atan2(0, 0) (found by test_robust_convert.py)
-    scale = max(abs(v) for v in values)
-    x, y, z, w = (v / scale for v in values)
-    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+    """Return the yaw [rad] of quaternion ``q``, None for all-zero (:func:`yaw_from_quaternion`)."""
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 def pose_from_msg(pose) -> tuple:
