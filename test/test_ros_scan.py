@@ -47,10 +47,10 @@ def test_a_scan_ahead_of_the_odometry_waits_for_the_pose_of_its_stamp():
         node._on_scan(_scan(4.2, now))
         sensed = node._planner.world.sensed_mask
         assert not sensed.any(), 'the scan was read at the pose of another stamp'
-        assert node._pending_scan is not None
+        assert len(node._pending_scans) == 1
         node._pose._on_odom(_odom(6.0, now))
         sensed = node._planner.world.sensed_mask
-        assert node._pending_scan is None
+        assert not node._pending_scans
         assert np.argwhere(sensed).tolist() == [[5, 10]]  # 6.0 + 4.2 = 10.2 m: cell 10
         # at the newest pose (5.5) it would have been cell 9
         assert math.floor(5.5 + 4.2) == 9

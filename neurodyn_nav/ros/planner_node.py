@@ -15,6 +15,7 @@ it :class:`neurodyn_nav.core.planner.Planner`. A bad message is logged with its 
 ignored; the planner keeps its last good state.
 """
 
+import collections
 import math
 import time
 
@@ -46,6 +47,8 @@ SLICE = 0.01
 #: [s] period of the timer that starts the slices (they follow each other once the updates have
 #: taken less than ``spread_budget`` of the time since the spreading began)
 SLICE_POLL = 0.001
+#: scans that may wait for the odometry of their stamps (tf2's message filter queue)
+PENDING_SCANS = 10
 
 
 def _stamp_ns(header) -> int:
@@ -167,7 +170,8 @@ class PlannerNode(ManagedNode):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
         self._pose = PoseInput(self, params, self._time, map_frame=self._frame,
                                check=self._off_map, on_pose=self._on_pose)
-        self._pending_scan = None  # (scan, stamp [s]) that waits for the odometry of its stamp
+        #: (scan, stamp [s]) that wait for the odometry of their stamp, oldest first
+        self._pending_scans = collections.deque(maxlen=PENDING_SCANS)
         scan_topic = params.declare(
             'scan_topic', 'scan', 'sensor_msgs/LaserScan whose hits mark obstacles and whose '
             "rays clear them (Nav2's obstacle layer; '' for none)")
@@ -291,16 +295,14 @@ class PlannerNode(ManagedNode):
         if self._pose.ahead(stamp):
             # as tf2's message filter in Nav2: the scan waits for the pose of its stamp (the
             # newest pose, a tick behind, is 4 cm off at 4 m/s)
-            self._pending_scan = (msg, stamp)
+            self._pending_scans.append((msg, stamp))
             return
         self._apply_scan(msg, stamp)
 
     def _on_pose(self, pose) -> None:
-        """Apply the scan that waited for odometry at its stamp, once it has come."""
-        if self._pending_scan is not None and pose[3] >= self._pending_scan[1]:
-            msg, stamp = self._pending_scan
-            self._pending_scan = None
-            self._apply_scan(msg, stamp)
+        """Apply the scans that waited for odometry at their stamps, once it has come."""
+        while self._pending_scans and pose[3] >= self._pending_scans[0][1]:
+            self._apply_scan(*self._pending_scans.popleft())
 
     def _apply_scan(self, msg: LaserScan, stamp: float) -> None:
         world = self._planner.world
