@@ -7,7 +7,6 @@ paper's 1 m/s, same geometry per metre), so that a run of the house takes about 
 """
 
 import json
-import math
 import re
 import time
 

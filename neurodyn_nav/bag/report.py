@@ -18,12 +18,11 @@ from typing import Sequence
 
 from neurodyn_nav.bag import common
 from neurodyn_nav.core.planner import REACHED
-from neurodyn_nav.core.world import OCCUPIED_THRESHOLD
+from neurodyn_nav.core.world import occupied_cells
 
 #: A planner status text that says the goal is reached ('reached', 'goal reached', not
 #: 'unreachable' nor 'not reached').
 _REACHED = re.compile(rf'(?<!not )\b{re.escape(REACHED)}\b', re.IGNORECASE)
-_OCCUPIED = OCCUPIED_THRESHOLD  # occupancy value from which a cell counts as an obstacle
 _MAX_OBSTACLE_LAYERS = 8  # distinct obstacle grids drawn (evenly sampled, first and last kept)
 
 
@@ -200,7 +199,7 @@ def _plot(run: _Run, out: pathlib.Path) -> None:
         layers = [layers[i] for i in sorted(set(keep))]
     colours = matplotlib.colormaps['autumn'](np.linspace(0.0, 0.85, max(len(layers), 1)))
     for grid, colour in zip(layers, colours):
-        occupied = grid.cells >= _OCCUPIED
+        occupied = occupied_cells(grid.cells)
         image = np.zeros(occupied.shape + (4,))
         image[occupied] = (*colour[:3], 0.45)
         _draw_grid(world, grid, image=image)

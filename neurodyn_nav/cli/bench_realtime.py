@@ -20,7 +20,7 @@ import time
 from neurodyn_nav.core.config import load_params, PACKAGED, packaged_params, share_path
 from neurodyn_nav.core.field import FieldParams
 from neurodyn_nav.core.lattice_optimum import shortest_path_length
-from neurodyn_nav.core.planner import Planner, PLANNING
+from neurodyn_nav.core.planner import Planner, PLANNING, WAITING_FOR_ACTIVITY
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.scenario import load_scenario
 from neurodyn_nav.core.world import load_map
@@ -261,7 +261,7 @@ def _plan_nav2(path, *, planning_resolution, robot_radius, max_updates=6000):
         status = planner.cycle(1, budget=1.0)
         done = status.state == PLANNING and field.at_target(
             field.rollout(planner.present, 100000)[-1])
-        if status.state not in (PLANNING, 'waiting for activity'):
+        if status.state not in (PLANNING, WAITING_FOR_ACTIVITY):
             break
     plan_s = time.perf_counter() - began
     rollout = field.rollout(planner.present, 100000)

@@ -23,7 +23,7 @@ import numpy as np
 
 #: The judge's verdicts.
 REACHED = planner.REACHED
-COLLIDED = 'collided'
+COLLIDED = planner.COLLIDED
 TIMED_OUT = 'timed out'
 
 

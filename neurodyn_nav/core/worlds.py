@@ -28,7 +28,7 @@ import math
 import pathlib
 
 from neurodyn_nav.core.scenario import Event, load_scenario, Pose, Trigger
-from neurodyn_nav.core.world import GridGeometry, inflate, OccupancyMap, save_map
+from neurodyn_nav.core.world import FREE, GridGeometry, inflate, OCCUPIED, OccupancyMap, save_map
 import numpy as np
 
 #: World kinds, in the order ``seed % 3`` picks them.
@@ -413,7 +413,7 @@ def generate(seed, *, kind=None, size=(40, 120), robot_radius=1.0, clearance=1.0
             if event is None:
                 continue
             events = (event,)
-        data = np.where(grid, 100, 0).astype(np.int8)
+        data = np.where(grid, OCCUPIED, FREE).astype(np.int8)
         geometry = GridGeometry(nx, ny, RESOLUTION, 0.0, 0.0)
         world = GeneratedWorld(
             seed=int(seed), kind=kind, variant=variant + (', sudden obstacle' if events else ''),

@@ -30,8 +30,8 @@ import math
 import sys
 
 from nav_msgs.msg import OccupancyGrid
-from neurodyn_nav.core.world import (GridGeometry, load_map, MapError, OccupancyMap, resample,
-                                     World)
+from neurodyn_nav.core.world import (FREE, GridGeometry, load_map, MapError, OCCUPIED,
+                                     occupied_cells, OccupancyMap, resample, World)
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED
@@ -40,7 +40,6 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-OCCUPIED = 100
 SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer goes out
 
 
@@ -48,11 +47,11 @@ class ObstacleLayer:
     """The dynamic obstacle layer on one grid: boxes added and removed (core World cells)."""
 
     def __init__(self, geometry: GridGeometry, data=None) -> None:
-        """Start from ``data`` [iy, ix] (>= 50 occupied) in ``geometry``, or an empty layer."""
+        """Start from ``data`` [iy, ix] (OCCUPIED_THRESHOLD and up occupied), or an empty layer."""
         self.geometry = geometry
         self._world = World(OccupancyMap(geometry, np.zeros((geometry.ny, geometry.nx))))
         if data is not None:
-            self._world.set_dynamic(np.asarray(data) >= 50)
+            self._world.set_dynamic(occupied_cells(data))
 
     def add(self, box) -> int:
         """Add box [x0, y0, x1, y1] [m]; return the number of cells it covers on the grid."""
@@ -72,8 +71,8 @@ class ObstacleLayer:
         return int(self._world.added_mask.sum())
 
     def data(self) -> np.ndarray:
-        """Return the layer as occupancy values [iy, ix]: 100 occupied, 0 free."""
-        return np.where(self._world.added_mask, OCCUPIED, 0).astype(np.int8)
+        """Return the layer as occupancy values [iy, ix]: OCCUPIED or FREE."""
+        return np.where(self._world.added_mask, OCCUPIED, FREE).astype(np.int8)
 
     def to_msg(self, *, frame_id: str, stamp) -> OccupancyGrid:
         """Return the whole layer as an OccupancyGrid."""

@@ -47,6 +47,10 @@ _JUMP = 2.0  # [m] an odometry step longer than this is a reset, not travel
 ACK_TIMEOUT = 1.0  # [s] every subscriber of obstacles acknowledges a layer within this
 
 
+#: The driver's phases: placing the robot at the start, running (goal sent), done (judged).
+PLACING, RUNNING, DONE = 'placing', 'running', 'done'
+
+
 class ScenarioDriver(Node):
     """Publish a scenario's world, start and goal; fire its events; judge the run."""
 
@@ -103,7 +107,7 @@ class ScenarioDriver(Node):
         self._length = 0.0
         self._planner_state = None
         self._collision_reported = False
-        self._phase = 'placing'
+        self._phase = PLACING
         self._last_send = -math.inf
         self._began = None  # [s] node time of the first goal
         self._created = None  # [s] node time of the first tick (a sim clock may start late)
@@ -164,7 +168,7 @@ class ScenarioDriver(Node):
             return
         status = msg.status[0]
         self._planner_state = status.message
-        if status.message != states.REACHED or self._phase != 'running' or self._odom is None:
+        if status.message != states.REACHED or self._phase != RUNNING or self._odom is None:
             return
         # the planner's own test (docs/planner.md, decision 17), for this driver's goal
         values = {item.key: item.value for item in status.values}
@@ -178,7 +182,7 @@ class ScenarioDriver(Node):
                          f'({math.hypot(x - gx, y - gy):.2f} m from it)')
 
     def _on_collision(self, msg: Bool) -> None:
-        if msg.data and self._phase == 'running':
+        if msg.data and self._phase == RUNNING:
             self._collision_reported = True
 
     def _on_pose(self, pose) -> None:
@@ -186,7 +190,7 @@ class ScenarioDriver(Node):
         x, y, yaw, _ = pose
         previous, self._odom = self._odom, (x, y, yaw)
         self._odom_time = self._time.now()
-        if self._phase != 'running':
+        if self._phase != RUNNING:
             return
         if previous is not None:
             hop = math.hypot(x - previous[0], y - previous[1])
@@ -233,7 +237,7 @@ class ScenarioDriver(Node):
         if self._created is None:
             self._created = now
         back = self._time.jumped_back()
-        if back and self._phase != 'done':
+        if back and self._phase != DONE:
             self.get_logger().warning(f'the clock jumped back {back:.3f} s (a simulator reset?): '
                                       "the run's times restart from now")
             self._created = now
@@ -241,7 +245,7 @@ class ScenarioDriver(Node):
             self._last_send = -math.inf
             self._odom_time = -math.inf
             self._placed_time = None if self._placed_time is None else now
-        if self._phase == 'placing':
+        if self._phase == PLACING:
             if now - self._created < self._start_delay:
                 return
             start = self._scenario.start
@@ -249,7 +253,7 @@ class ScenarioDriver(Node):
             placed = self._placed_time is not None and self._odom_time > self._placed_time + 0.05
             if placed and states.within_goal(*odom, (start.x, start.y, start.yaw),
                                              self._start_tolerance, 0.1):
-                self._phase = 'running'
+                self._phase = RUNNING
                 self._began = now
                 self._counter = loop.CellCounter(self._world.geometry, odom[0], odom[1])
                 self._send_goal()
@@ -260,7 +264,7 @@ class ScenarioDriver(Node):
                 self._finish(reached=False, collided=False, why='the robot never reached the '
                              'start (no simulator or odometry?)', timed_out=True)
             return
-        if self._phase != 'running':
+        if self._phase != RUNNING:
             return
         if self._planner_state in states.NO_GOAL_STATES and now - self._last_send >= self._resend:
             self._send_goal()
@@ -269,9 +273,9 @@ class ScenarioDriver(Node):
             self._finish(reached=False, collided=False, why='timed out', timed_out=True)
 
     def _finish(self, *, reached: bool, collided: bool, why: str, timed_out: bool = False):
-        if self._phase == 'done':
+        if self._phase == DONE:
             return
-        self._phase = 'done'
+        self._phase = DONE
         odom = self._odom
         self.result = {
             'scenario': self._scenario.name, 'reached': reached, 'collided': collided,
