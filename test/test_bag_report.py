@@ -139,7 +139,7 @@ def bool_msg(value: bool):
     return common.typestore().types['std_msgs/msg/Bool'](data=value)
 
 
-def run_messages(*, collide_at: float | None = None, duration: float = 5.0):
+def run_messages(*, collide_at: float | None = None, duration: float = 5.0, goal=(3.5, 2.5)):
     """Return the messages of a small run: map, changing obstacles, goal, odom, cmd_vel, status."""
     cells = np.zeros((30, 40))
     cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 100
@@ -150,7 +150,7 @@ def run_messages(*, collide_at: float | None = None, duration: float = 5.0):
     second[5:8, 14:17] = 100
     goal = common.typestore().types['geometry_msgs/msg/PoseStamped'](
         header=_header(common.typestore(), 0.0),
-        pose=odom_msg(0.0, 3.5, 2.5).pose.pose)
+        pose=odom_msg(0.0, *goal).pose.pose)
     messages = [('/map', 'nav_msgs/msg/OccupancyGrid', 0.0, grid_msg(0.0, cells)),
                 ('/obstacles', 'nav_msgs/msg/OccupancyGrid', 0.0, grid_msg(0.0, first)),
                 ('/obstacles', 'nav_msgs/msg/OccupancyGrid', 1.0, grid_msg(1.0, first)),
@@ -184,7 +184,8 @@ def test_report_prints_counts_outcome_and_writes_png(tmp_path):
     assert lines['/obstacles'][2] == '3'
     assert lines['/map'][2] == '1'
     assert abs(float(lines['/odom'][3]) - 20.0) < 0.1
-    assert 'outcome: reached the goal at 4.54 s, no collision reported' in done.stdout
+    # the bag tools' one rule (bag/compare.py, the driver's): within 0.75 m of the goal at 4.26 s
+    assert 'outcome: reached the goal at 4.26 s, no collision reported' in done.stdout
     data = png.read_bytes()
     assert data[:8] == b'\x89PNG\r\n\x1a\n'
     assert len(data) > 30_000
@@ -219,12 +220,17 @@ def test_report_is_tolerant_of_missing_status_topics(tmp_path, capsys):
     bag = write_bag(tmp_path / 'run', messages)
     assert report.main([str(bag), '--plot', str(tmp_path / 'run.png')]) == 0
     out = capsys.readouterr().out
+    assert 'outcome: reached the goal at 4.26 s, collision topic not recorded' in out  # odom
+    far = [m for m in run_messages(goal=(30.5, 20.5))
+           if m[0] not in ('/planner_status', '/collision')]
+    assert report.main([str(write_bag(tmp_path / 'far', far))]) == 0
+    out = capsys.readouterr().out
     assert 'outcome: unknown (neither planner_status nor collision recorded)' in out
     assert (tmp_path / 'run.png').stat().st_size > 10_000
 
 
 def test_report_goal_not_reached(tmp_path, capsys):
-    messages = [m for m in run_messages() if m[0] != '/planner_status']
+    messages = [m for m in run_messages(goal=(30.5, 20.5)) if m[0] != '/planner_status']
     messages.append(('/planner_status', 'diagnostic_msgs/msg/DiagnosticArray', 5.5,
                      status_msg(5.5, 'unreachable')))
     bag = write_bag(tmp_path / 'run', messages)

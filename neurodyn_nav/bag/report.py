@@ -12,17 +12,12 @@ import argparse
 import dataclasses
 import datetime
 import pathlib
-import re
 import sys
 from typing import Sequence
 
-from neurodyn_nav.bag import common
-from neurodyn_nav.core.planner import REACHED
+from neurodyn_nav.bag import common, compare
 from neurodyn_nav.core.world import occupied_cells
 
-#: A planner status text that says the goal is reached ('reached', 'goal reached', not
-#: 'unreachable' nor 'not reached').
-_REACHED = re.compile(rf'(?<!not )\b{re.escape(REACHED)}\b', re.IGNORECASE)
 _MAX_OBSTACLE_LAYERS = 8  # distinct obstacle grids drawn (evenly sampled, first and last kept)
 
 
@@ -139,8 +134,6 @@ def _read_run(reader) -> _Run:
             texts = [status.message.strip() for status in msg.status if status.message.strip()]
             if texts:
                 run.last_status = texts[-1]
-            if run.reached_at is None and any(_REACHED.search(text) for text in texts):
-                run.reached_at = t
     for connection in reader.connections:
         times = stamps.get(connection.id, [])
         span = (times[-1] - times[0]) / 1e9 if len(times) > 1 else 0.0
@@ -250,6 +243,22 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def _reached_at(path) -> float | None:
+    """
+    Return when [s since the bag's first message] the run reached its last goal, or None.
+
+    The one rule of the bag tools (:attr:`neurodyn_nav.bag.compare.Run.reached_at`, as the
+    scenario driver judges): the planner reports this goal reached, or the robot is within the
+    driver's tolerances of it.
+    """
+    try:
+        recorded = compare.read_run(path)
+        reached = recorded.reached_at
+    except common.BagError:  # a bag of the old parameter names: no verdict
+        return None
+    return None if reached is None else reached + recorded.started
+
+
 def main(argv=None) -> int:
     """Print the report of a bag (and write its plot); return the exit code."""
     options = _parse(sys.argv[1:] if argv is None else argv)
@@ -258,6 +267,7 @@ def main(argv=None) -> int:
         try:
             common.require_messages(reader)
             run = _read_run(reader)
+            run.reached_at = _reached_at(options.bag)
             print(_summary(options.bag, reader, run), flush=True)
         finally:
             reader.close()

@@ -212,7 +212,7 @@ class SimulatorNode(ManagedNode):
         try:
             convert.check_frame(msg.header, self._map_frame, 'map')
             data, geometry = convert.grid_from_msg(msg)
-            world = World(OccupancyMap(geometry, data), unknown_is_obstacle=False)
+            world = World(OccupancyMap(geometry, data))  # unknown is an obstacle, as every judge
             if self._obstacles is not None:
                 world.set_layer(*self._obstacles)
         except (MapError, ValueError) as error:
