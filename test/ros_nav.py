@@ -66,6 +66,15 @@ def summary_of(output: str):
     return None
 
 
+def _yaw(orientation) -> float:
+    """Return the yaw of an orientation as the nodes read it; NaN for a bad one (a test's)."""
+    try:
+        yaw = convert.quaternion_to_yaw(orientation)
+    except ValueError:
+        return float('nan')
+    return 0.0 if yaw is None else yaw
+
+
 def spin_until(node, predicate, timeout: float) -> bool:
     """Spin ``node`` until ``predicate()`` or ``timeout`` [s]; return whether it held."""
     deadline = time.monotonic() + timeout
@@ -131,14 +140,14 @@ class Probe:
 
     def _on_odom(self, msg) -> None:
         p = msg.pose.pose
-        yaw = convert.quaternion_to_yaw(p.orientation)
+        yaw = _yaw(p.orientation)
         self.odom.append((time.monotonic(), p.position.x, p.position.y, yaw,
                           msg.twist.twist.linear.x))
 
     def _on_command(self, msg) -> None:
         p = msg.pose
         self.commands.append((time.monotonic(), p.position.x, p.position.y,
-                              convert.quaternion_to_yaw(p.orientation)))
+                              _yaw(p.orientation)))
 
     def _on_plan(self, msg) -> None:
         poses = np.array([[s.pose.position.x, s.pose.position.y] for s in msg.poses])
