@@ -16,9 +16,11 @@ import numpy as np
 MODES = ('once', 'back_and_forth', 'loop')
 #: [Hz] how often the runner moves the boxes and the goal (the scenario driver's default rate)
 RATE = 10.0
-#: [s] the planner is given each moving box over where it will be within this time (decision in
-#: docs/scenarios.md, "Moving things": the car keeps out of its way, not only out of its cell)
-LOOKAHEAD = 1.0
+#: [s] the planner may be given each moving box over where it will be within this time
+#: (RunOptions.motion_lookahead, the driver's motion_lookahead). 0, the paper's (obstacles where
+#: they are, inflated by robot_radius): 0.5 s and 1 s helped no generated world
+#: (docs/scenarios.md, "Moving things")
+LOOKAHEAD = 0.0
 
 Box = Tuple[float, float, float, float]
 

@@ -57,6 +57,7 @@ class RunOptions:
     #                                  has reached (Nav2's names; the planner's and driver's too)
     robot_radius: float = None   # [m] inflation when the scenario gives none (None: closed loop
     #                              the parameter file's neural_field_planner.robot_radius, else 0)
+    motion_lookahead: float = LOOKAHEAD  # [s] moving boxes over where they go (core/motion.py)
     required_movement_radius: float = loop.ProgressParams.required_movement_radius  # [m]
     movement_time_allowance: float = loop.ProgressParams.movement_time_allowance  # [s]
     planning_resolution: float = None  # [m] the field's cell (0: the map's own, the paper;
@@ -84,6 +85,8 @@ class RunOptions:
             raise ValueError(f'max_updates must be an integer >= 0, got {self.max_updates!r}')
         if not (math.isfinite(self.max_time) and self.max_time >= 0.0):
             raise ValueError(f'max_time must be >= 0, got {self.max_time!r}')
+        if not (math.isfinite(self.motion_lookahead) and self.motion_lookahead >= 0.0):
+            raise ValueError(f'motion_lookahead must be >= 0, got {self.motion_lookahead!r}')
         for name in ('control_dt', 'cycle_period'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -205,7 +208,7 @@ class Simulation:
         #: the scenario's moving boxes and goal (core/motion.py): where they are (the truth) and
         #: what the planner is given (the boxes swept over ``lookahead`` [s])
         self.motion = Motion.of(scenario, geometry)
-        self.lookahead = LOOKAHEAD
+        self.lookahead = LOOKAHEAD  # [s] RunOptions.motion_lookahead
         self.moving_true = self.moving_seen = np.zeros((geometry.ny, geometry.nx), dtype=bool)
         self.moving_clearance = math.inf  # [m] the car's nearest approach to a moving box
 
@@ -316,6 +319,7 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
                      yaw_goal_tolerance=options.yaw_goal_tolerance,
                      robot_radius=clearance(scenario, options), planning_resolution=resolution,
                      scan=scan, obstacle_layer=options.obstacle_layer)
+    sim.lookahead = options.motion_lookahead
     if options.tracking == 'none':
         if scenario.moves:
             raise ValueError(f'{scenario.path}: moving obstacles or a moving goal need the closed '
