@@ -65,6 +65,8 @@ neural_field_planner:
     clearing: true
     inf_is_valid: true        # +inf (no return) clears up to raytrace_max_range
     known_tolerance: 0.15     # [m] a hit this close to a map cell is the map's (0: Nav2's rule)
+    goal_stream_window: 1.0   # [s] a goal_pose this soon after the last one and
+    goal_stream_distance: 2.0 # [m] this close to it moves the goal (a target that walks)
     autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 tracking_controller:
@@ -167,6 +169,8 @@ scenario_driver:
     frame_id: map
     footprint: ''             # as robot_simulator's: the collision the driver judges
     footprint_padding: 0.0    # [m]
+    motion_rate: 10.0         # [Hz] a scenario's moving boxes (obstacles) and goal (goal_pose)
+    motion_lookahead: 0.0     # [s] each moving box also over where it goes within this
     # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
     # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
     odom_frame: odom

@@ -8,7 +8,7 @@ on shipped and generated worlds (docs/scenarios.md, "Moving things").
 import math
 import pathlib
 
-from neurodyn_nav.core.motion import Motion, MovingBox, MovingGoal, PeriodicBox, Track
+from neurodyn_nav.core.motion import GoalStream, Motion, MovingBox, MovingGoal, PeriodicBox, Track
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.core.world import GridGeometry
@@ -226,3 +226,49 @@ def test_generated_walking_targets_are_caught(tmp_path, seed):
           f'bound {bound:.1f} s, {result["path_length"]:.1f} m')
     assert result['caught'] and not result['collided']
     assert result['time_to_catch_s'] <= 1.5 * bound  # measured 0.81-1.21 x
+
+
+# ----------------------------------------------------------------------------- streamed goals
+def test_a_goal_stream_is_one_goal_and_a_jump_or_a_pause_a_new_one():
+    stream = GoalStream(window=1.0, distance=2.0)
+    assert not stream.moves(10.0, 10.0, 0.0)          # the first goal
+    assert stream.moves(10.1, 10.0, 0.1)              # 10 Hz, 0.1 m: it walks
+    assert not stream.moves(20.0, 10.0, 0.2)          # a jump: a new goal
+    assert not stream.moves(20.1, 10.0, 1.5)          # after a pause: a new goal
+    assert stream.moves(20.2, 10.0, 1.6)
+    stream.forget()
+    assert not stream.moves(20.3, 10.0, 1.7)
+    with pytest.raises(ValueError, match='window'):
+        GoalStream(window=-1.0)
+
+
+def _follow(move):
+    """Return the states of a planner whose robot stands as its goal walks off (0.3 m/s)."""
+    from neurodyn_nav.core.planner import Planner
+    from neurodyn_nav.core.world import load_map
+    planner = Planner(robot_radius=1.0, xy_goal_tolerance=0.75)
+    planner.set_map(load_map(MAP))
+    planner.set_goal(20.5, 15.0)
+    for _ in range(400):
+        planner.cycle(4)
+    states = []
+    for i in range(60):
+        goal = (20.5 + 0.03 * i, 15.0)
+        if i:
+            (planner.move_goal if move else planner.set_goal)(*goal)
+        planner.track_pose(20.0, 15.0, 0.0)
+        states.append(planner.cycle(1).state)
+    return states
+
+
+def test_a_caught_goal_that_walks_on_is_followed_again_without_flipping():
+    """move_goal: reached until the goal is 2 tolerances (1.5 m) away, then planning, once."""
+    from neurodyn_nav.core.planner import PLANNING, REACHED
+    states = _follow(move=True)
+    changes = sum(a != b for a, b in zip(states, states[1:]))
+    assert states[0] == REACHED and states[-1] == PLANNING and changes == 1
+    assert states.index(PLANNING) == 34  # 0.5 + 0.03 i > 1.5 m from the robot at i = 34
+    # a new goal at every message (set_goal) plans again as soon as the goal leaves the
+    # tolerance (0.75 m, i = 9), where a car that drives on is within it at once again: the
+    # flipping between reached and planning that issue 21 saw over ROS
+    assert _follow(move=False).index(PLANNING) == 9

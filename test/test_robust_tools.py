@@ -7,9 +7,7 @@ docs/bags.md) and the message, and prints no traceback. Each row is in docs/robu
 """
 
 import pytest
-from ros_util import share_dir, start
-
-SCENARIOS = share_dir() / 'config' / 'scenarios'
+from ros_util import start
 
 # id: (argv, exit code, message)
 CASES = {
@@ -33,8 +31,6 @@ CASES = {
                               'scenario: error: {tmp}/none.yaml: scenario file not found'),
     'scenario-no-file': (['scenario'], 2, 'scenario: error: no scenario: pass FILE.yaml or -p '
                          'scenario_file:=FILE.yaml'),
-    'scenario-moving': (['scenario', str(SCENARIOS / 'moving_box.yaml')], 2,
-                        'moving obstacles and moving goals run headless for now'),
 }
 
 

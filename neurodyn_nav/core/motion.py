@@ -151,6 +151,38 @@ class MovingGoal:
         return x, y, self.yaw
 
 
+@dataclass
+class GoalStream:
+    """
+    Goals that come as a stream are one goal that moves (a target streamed by a tracker).
+
+    A goal that comes within ``window`` [s] of the last one and within ``distance`` [m] of it
+    moves the goal (:meth:`neurodyn_nav.core.planner.Planner.move_goal`); any other is a new
+    goal (docs/scenarios.md, "Moving things"). The planner node applies it to ``goal_pose``.
+    """
+
+    window: float = 1.0    # [s]
+    distance: float = 2.0  # [m]
+
+    def __post_init__(self) -> None:
+        """Raise ValueError naming the fault; start with no goal."""
+        for name in ('window', 'distance'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
+        self._last = None  # (x, y, t)
+
+    def moves(self, x: float, y: float, t: float) -> bool:
+        """Take a goal at (x, y) [m] that came at ``t`` [s]; return True when it moves the last."""
+        last, self._last = self._last, (float(x), float(y), float(t))
+        return last is not None and 0.0 <= t - last[2] <= self.window and \
+            math.hypot(x - last[0], y - last[1]) <= self.distance
+
+    def forget(self) -> None:
+        """Forget the last goal (cancelled, or a clock that jumped back)."""
+        self._last = None
+
+
 class Motion:
     """
     A scenario's moving obstacles and goal over a grid: the layer and the goal at a time.

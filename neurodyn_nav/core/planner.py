@@ -40,6 +40,9 @@ ROBOT_IN_OBSTACLE = 'the robot is inside an obstacle (or within robot_radius of 
 #: Largest field (cells x headings) a map may give: about 20 bytes a neuron while it plans, so
 #: about 1 GiB (docs/robustness.md); a larger map is refused with a MapError.
 MAX_NEURONS = 50_000_000
+#: a caught moving goal (:meth:`Planner.move_goal`) is followed again once it is this many
+#: xy_goal_tolerances from the robot
+FOLLOW_AGAIN = 2.0
 
 
 def car_planning_resolution(car, n_theta=24, *, step_cells=1.0, margin=CURVATURE_MARGIN):
@@ -288,6 +291,12 @@ class Planner:
                 self.field.heading_bin(yaw) != self.field.heading_bin(self.goal[2])):
             self.field.set_target(x, y, yaw)
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
+        if self.halt is not None and self.halt[0] == REACHED and self._pose is not None and \
+                math.hypot(self._pose[0] - x, self._pose[1] - y) > \
+                FOLLOW_AGAIN * self.xy_goal_tolerance:
+            # caught, and the target has walked on: follow it (the hysteresis keeps the state
+            # from flipping between reached and planning at each message)
+            self.halt = None
 
     def cancel_goal(self):
         """Drop the goal: status CANCELLED, the robot stops, until a new goal comes."""

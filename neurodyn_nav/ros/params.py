@@ -224,6 +224,12 @@ SCAN_DESCRIPTIONS = {
     'noise_std': 'Gaussian range noise [m]',
     'rate': 'scans per second [Hz]',
 }
+#: Streamed goals (core.motion.GoalStream fields; declared with the prefix ``goal_stream_``).
+GOAL_STREAM_DESCRIPTIONS = {
+    'window': 'a goal_pose this soon after the last one [s] ...',
+    'distance': '... and this close to it [m] moves the goal (a target that walks: the '
+                'landscape is kept, no cold start); 0: every goal_pose is a new goal',
+}
 #: The obstacle layer of the laser scan (ObstacleLayerParams fields: Nav2's names).
 LAYER_DESCRIPTIONS = {
     'obstacle_max_range': 'readings up to this mark the cell they end in [m]',

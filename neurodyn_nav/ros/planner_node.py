@@ -26,6 +26,7 @@ from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as core
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
+from neurodyn_nav.core.motion import GoalStream
 from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer
 from neurodyn_nav.core.world import MapError, occupied_cells
 from neurodyn_nav.ros import convert
@@ -34,7 +35,8 @@ from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
 from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
 from neurodyn_nav.ros.params import (BIG, declare_dataclass, declare_field, declare_footprint,
-                                     LAYER_DESCRIPTIONS, ParameterError)
+                                     GOAL_STREAM_DESCRIPTIONS, LAYER_DESCRIPTIONS,
+                                     ParameterError)
 from neurodyn_nav.ros.pose_input import PoseInput
 from neurodyn_nav.ros.spin import spin_node
 from sensor_msgs.msg import LaserScan
@@ -168,6 +170,11 @@ class PlannerNode(ManagedNode):
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, RELIABLE)
+        try:
+            self._goal_stream = GoalStream(**declare_dataclass(
+                params, GoalStream, GOAL_STREAM_DESCRIPTIONS, prefix='goal_stream_'))
+        except ValueError as error:
+            raise ParameterError(f'goal_stream: {error}') from None
         self._pose = PoseInput(self, params, self._time, map_frame=self._frame,
                                check=self._off_map, on_pose=self._on_pose)
         #: (scan, stamp [s]) that wait for the odometry of their stamp, oldest first
@@ -261,7 +268,11 @@ class PlannerNode(ManagedNode):
                 self._pending_goal = msg
                 self.get_logger().info('goal received before the map: kept until a map comes')
                 return
-            self._planner.set_goal(x, y, yaw)
+            if self._goal_stream.moves(x, y, self._time.now()) and \
+                    self._planner.goal is not None:
+                self._planner.move_goal(x, y, yaw)  # a streamed goal: the target walks
+            else:
+                self._planner.set_goal(x, y, yaw)
         except (GoalError, ValueError) as error:
             self._reject('goal', str(error))
             return
@@ -276,6 +287,7 @@ class PlannerNode(ManagedNode):
             return
         self._pending_goal = None
         self._planner.cancel_goal()
+        self._goal_stream.forget()
         self.get_logger().info('goal cancelled: the robot stops until a new goal')
         self._cycle()
 

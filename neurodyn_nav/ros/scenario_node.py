@@ -7,8 +7,11 @@ empty ``obstacles`` layer (both transient-local), puts the robot at the start (`
 repeated until ``odom`` shows it there), sends the goal (``goal_pose``, repeated while
 ``planner_status`` says the planner waits for one), and fires the scenario's events from the
 robot's odometry: boxes added to or removed from the dynamic layer (the whole layer is published
-again), a new goal. ``after_steps`` counts the cells the robot has entered since the start. The
-rules (events, step count, judge) are the headless runner's: :mod:`neurodyn_nav.core.loop`.
+again), a new goal. ``after_steps`` counts the cells the robot has entered since the start. A
+scenario's moving boxes, doors and goal (:mod:`neurodyn_nav.core.motion`) are published every
+``1 / motion_rate`` on the run's clock: the layer with the events' boxes on ``obstacles``, the
+goal on ``goal_pose`` (a stream the planner takes as one goal that walks). The rules (events,
+step count, judge, motion) are the headless runner's: :mod:`neurodyn_nav.core.loop`.
 
 It ends when the robot is within ``xy_goal_tolerance`` of the goal (and ``yaw_goal_tolerance`` of
 its heading, if it has one: the planner's rule and value, :func:`neurodyn_nav.core.planner.
@@ -30,13 +33,15 @@ from nav_msgs.msg import OccupancyGrid
 from neurodyn_nav.core import loop
 from neurodyn_nav.core import planner as states
 from neurodyn_nav.core.config import packaged_params
+from neurodyn_nav.core.motion import LOOKAHEAD, Motion, RATE
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
-from neurodyn_nav.core.world import load_map, MapError, World
+from neurodyn_nav.core.world import FREE, load_map, MapError, OCCUPIED, World
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE
 from neurodyn_nav.ros.params import BIG, declare_footprint, ParameterError, ParameterSet
 from neurodyn_nav.ros.pose_input import PoseInput
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -87,13 +92,17 @@ class ScenarioDriver(Node):
             occupancy = load_map(self._scenario.map_path)
         except (ScenarioError, MapError) as error:
             raise ParameterError(str(error)) from None
-        if self._scenario.moves:
-            raise ParameterError(
-                f'{path}: moving obstacles and moving goals run headless for now '
-                '(neurodyn-nav run FILE.yaml --tracking neural; docs/scenarios.md, "Moving '
-                'things"): this driver does not stream them yet')
-        self._world = World(occupancy)  # the referee's world: static map + the events' layer
+        self._world = World(occupancy)  # the referee's: static map, events' layer, moving boxes
         self._events = loop.ScenarioEvents(self._scenario, self._world.geometry)
+        # moving boxes, doors and goal (core/motion.py), streamed while the run goes on
+        self._motion = Motion.of(self._scenario, self._world.geometry)
+        motion_rate = params.declare('motion_rate', RATE, 'moving boxes and a moving goal are '
+                                     'published this often [Hz]', low=0.1, high=1000.0)
+        self._lookahead = params.declare(
+            'motion_lookahead', LOOKAHEAD, 'the obstacles layer has each moving box over where '
+            'it will be within this time too [s] (0: where it is)', low=0.0, high=BIG)
+        shape = (self._world.geometry.ny, self._world.geometry.nx)
+        self._moving_true = self._moving_seen = np.zeros(shape, dtype=bool)
         self._map_msg = convert.grid_to_msg(occupancy.data, occupancy.geometry,
                                             frame_id=self._frame, stamp=self._now())
         self._fired = []
@@ -125,6 +134,8 @@ class ScenarioDriver(Node):
         self._map_pub.publish(self._map_msg)
         self._publish_layer()
         self._timer = self.create_timer(0.1, self._tick)
+        if self._motion.active:
+            self._motion_timer = self.create_timer(1.0 / motion_rate, self._move)
         s = self._scenario
         self.get_logger().info(f'scenario {s.name}: map {s.map_path.name}, start ({s.start.x:g}, '
                                f'{s.start.y:g}, {s.start.yaw:g}), goal ({s.goal.x:g}, '
@@ -133,10 +144,12 @@ class ScenarioDriver(Node):
     def _now(self):
         return self.get_clock().now().to_msg()
 
-    def _publish_layer(self) -> None:
-        data = self._events.layer_data()
+    def _publish_layer(self, *, streamed: bool = False) -> None:
+        data = np.where(self._events.layer | self._moving_seen, OCCUPIED, FREE).astype(np.int8)
         self._obstacles_pub.publish(convert.grid_to_msg(data, self._world.geometry,
                                                         frame_id=self._frame, stamp=self._now()))
+        if streamed:
+            return  # the next layer follows within 1 / motion_rate: no wait for the acks
         # every node that subscribes must have the layer (issue 13); a late one gets it from the
         # transient-local history, the driver being up for the whole run
         if not self._obstacles_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
@@ -218,8 +231,23 @@ class ScenarioDriver(Node):
                 f'{len(event.add_obstacles)} box(es) added, {len(event.remove_obstacles)} '
                 f'removed' + (', new goal' if event.goal is not None else ''))
         if any(event.add_obstacles or event.remove_obstacles for _, event, _ in fired):
-            self._world.set_dynamic(self._events.layer)
+            self._world.set_dynamic(self._events.layer | self._moving_true)
             self._publish_layer()
+
+    def _move(self) -> None:
+        """Move the boxes, doors and goal to the run's time and publish them (core/motion.py)."""
+        if self._phase != RUNNING:
+            return
+        t = self._time.now() - self._began
+        if self._motion.boxes:
+            self._moving_true = self._motion.layer(t)
+            self._moving_seen = self._motion.layer(t, lookahead=self._lookahead)
+            self._world.set_dynamic(self._events.layer | self._moving_true)
+            self._publish_layer(streamed=True)
+        goal = self._motion.goal(t)
+        if goal is not None:
+            self._goal = type(self._goal)(*goal)
+            self._send_goal()
 
     def _judge(self, x: float, y: float, yaw: float) -> None:
         goal = self._goal
@@ -257,6 +285,7 @@ class ScenarioDriver(Node):
                 self._began = now
                 self._counter = loop.CellCounter(self._world.geometry, odom[0], odom[1])
                 self._send_goal()
+                self._move()
                 self.get_logger().info('robot at the start: goal sent, run started')
             elif now - self._last_send >= self._resend:
                 self._send_start()
