@@ -272,3 +272,12 @@ def test_a_caught_goal_that_walks_on_is_followed_again_without_flipping():
     # tolerance (0.75 m, i = 9), where a car that drives on is within it at once again: the
     # flipping between reached and planning that issue 21 saw over ROS
     assert _follow(move=False).index(PLANNING) == 9
+
+
+def test_the_animation_of_a_moving_run_is_a_gif_of_its_frames(tmp_path):
+    from neurodyn_nav.figures.animate import animate_run
+    from PIL import Image
+    out = tmp_path / 'target.gif'
+    result = animate_run(load_scenario(SCENARIOS / 'moving_target.yaml'), out, every=1.0)
+    with Image.open(out) as image:
+        assert image.n_frames == result['frames'] >= 14  # one a second of a 14 s run

@@ -5,7 +5,9 @@
   V-shaped obstacles placed in front of the robot (lattice motions, ``--tracking none``);
 - ``fig4_tracking.png`` (and ``fig4_tracking_unconstrained.png``): study 4.2, both controllers;
 - ``fig5_house.png``: study 4.3 in closed loop with the neural controller, A Door L open, B Door
-  L closed, C the steering command ``u2`` of case A in its initial phase.
+  L closed, C the steering command ``u2`` of case A in its initial phase;
+- ``moving_box.gif`` and ``moving_target.gif``: the closed loop among moving boxes and after a
+  walking goal (docs/scenarios.md, "Moving things"), a frame every 0.5 s of simulated time.
 """
 
 import argparse
@@ -17,6 +19,7 @@ from neurodyn_nav.core.field import FieldParams
 from neurodyn_nav.core.runner import run, RunOptions
 from neurodyn_nav.core.scenario import load_scenario
 from neurodyn_nav.figures import fig4 as tracking_figure
+from neurodyn_nav.figures.animate import animate_run
 from neurodyn_nav.figures.draw import draw_path, draw_start_goal, draw_world, plt
 import numpy as np
 
@@ -96,4 +99,9 @@ def main(argv=None):
     opened, closed = fig5(out)
     print(f"fig5_house.png: door open {opened['path_length']:.2f} m, door closed "
           f"{closed['path_length']:.2f} m (closed loop, neural)")
+    for name in ('moving_box', 'moving_target'):
+        result = animate_run(load_scenario(share_path(f'config/scenarios/{name}.yaml')),
+                             out / f'{name}.gif')
+        print(f"{name}.gif: {result['frames']} frames, {result['time_s']:.1f} s, "
+              f"{'reached' if result['reached'] else 'not reached'}")
     return 0

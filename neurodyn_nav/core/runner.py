@@ -299,9 +299,13 @@ class Simulation:
         return summary
 
 
-def run(scenario, *, field_params=None, options=None, tracking_params=None, car_params=None):
+def run(scenario, *, field_params=None, options=None, tracking_params=None, car_params=None,
+        observer=None):
     """
     Run a scenario headless; return the result mapping (README.md, "Headless runner").
+
+    ``observer(t, sim, state)``, closed loop only: called after every planner cycle with the
+    simulated time [s], the :class:`Simulation` and the car's CarState (an animation's frames).
 
     Keys: reached, collided, unreachable, path, steps, path_length, wall_time_s, planner, and
     in closed loop trajectory, commands, tracking_metrics, recoveries.
@@ -327,7 +331,7 @@ def run(scenario, *, field_params=None, options=None, tracking_params=None, car_
                              'time')
         result = _run_lattice(sim, options)
     else:
-        result = _run_tracking(sim, options, tracking_params, car_params)
+        result = _run_tracking(sim, options, tracking_params, car_params, observer)
     field = sim.field
     result.update({
         'scenario': scenario.name,
@@ -403,7 +407,7 @@ def _run_lattice(sim, options):
     }
 
 
-def _run_tracking(sim, options, tracking_params, car_params):
+def _run_tracking(sim, options, tracking_params, car_params, observer=None):
     """
     Close the loop: planner cycles, the controller follows the rollout, the car moves.
 
@@ -454,6 +458,8 @@ def _run_tracking(sim, options, tracking_params, car_params):
             cycles += 1
             planner.track_pose(state.x, state.y, state.yaw)
             status = planner.cycle(options.cycle_updates)
+            if observer is not None:
+                observer(t, sim, state)
             if status.state == plan_states.REACHED:
                 reached = True
                 break
