@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 ACTIVATE := source $(VENV)/bin/activate && source install/setup.bash
 WARM := from neurodyn_nav.core import kernel; print(f'numba kernels ready in {kernel.warm():.1f} s')
 
-.PHONY: venv build demo demo-headless test bench suite figures faults soak clean
+.PHONY: venv build demo demo-headless test bench suite suite-dynamic figures faults soak clean
 
 venv: $(VENV)/.installed
 
@@ -51,6 +51,11 @@ bench: build
 
 suite: build
 	$(ACTIVATE) && python -m neurodyn_nav suite --doc docs/closed_loop.md --plot docs/figures/suite_worst.png
+
+# The closed loop among moving things on 60 seeded worlds, both controllers (docs/dynamic.md).
+suite-dynamic: build
+	$(ACTIVATE) && python -m neurodyn_nav suite --dynamic --doc docs/dynamic.md \
+	  --plot docs/figures/dynamic_worst.png
 
 figures: build
 	mkdir -p docs/figures

@@ -544,6 +544,10 @@ def parse_size(text):
 
 def main(argv=None):
     """Run the suite; exit 0 (1 with --check when a target is missed, 2 on bad input)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if '--dynamic' in argv:  # the worlds that move: cli/suite_dynamic.py
+        from neurodyn_nav.cli import suite_dynamic
+        return suite_dynamic.main([a for a in argv if a != '--dynamic'])
     parser = argparse.ArgumentParser(prog='neurodyn-nav suite', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--worlds', type=int, default=DEFAULT_WORLDS,
