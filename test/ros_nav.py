@@ -33,7 +33,7 @@ def overrides(scenario=None, extra=None) -> dict:
     base = params.read_params_file(PARAMS)
     parts = [params.speed_overrides(SPEED, base)]
     if scenario is not None:
-        parts.append(params.scenario_overrides(scenario, base))
+        parts.append(params.scenario_overrides(scenario))
     if extra:
         parts.append(extra)
     return params.merge(*parts)

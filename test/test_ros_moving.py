@@ -23,8 +23,7 @@ from ros_nav import PARAMS, SCENARIOS
 def _run(tmp_path, name: str, *, factor: float = 4.0, timeout: float = 200.0) -> dict:
     """Run scenario ``name`` recorded, on a clock ``factor`` x real time; return its summary."""
     path = SCENARIOS / f'{name}.yaml'
-    base = ros_params.read_params_file(PARAMS)
-    spec = ros_params.merge(ros_params.scenario_overrides(load_scenario(path), base),
+    spec = ros_params.merge(ros_params.scenario_overrides(load_scenario(path)),
                             ros_params.sim_time_overrides(factor),
                             {'scenario_driver': {'timeout': timeout}})
     bag = tmp_path / 'bag'

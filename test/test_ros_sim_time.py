@@ -25,8 +25,7 @@ SAME_PATH = 0.5
 def _run(tmp_path, name: str, factor: float, *, bag=None) -> dict:
     """Run scenario ``name`` (the packaged 1 m/s car) on a clock ``factor`` x real time."""
     path = SCENARIOS / f'{name}.yaml'
-    base = ros_params.read_params_file(PARAMS)
-    spec = ros_params.merge(ros_params.scenario_overrides(load_scenario(path), base),
+    spec = ros_params.merge(ros_params.scenario_overrides(load_scenario(path)),
                             ros_params.sim_time_overrides(factor),
                             {'scenario_driver': {'timeout': 300.0}})
     began = time.monotonic()

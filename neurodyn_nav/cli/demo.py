@@ -16,6 +16,7 @@ import pathlib
 import signal
 import sys
 
+from neurodyn_nav.core.config import PACKAGED
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 from neurodyn_nav.launcher import share_dir, System
 from neurodyn_nav.ros import params as ros_params
@@ -30,7 +31,7 @@ def _parse(argv):
                         default=share / 'config' / 'scenarios' / 'house_door_closes.yaml',
                         help='scenario file (default: house_door_closes)')
     parser.add_argument('--params', type=pathlib.Path,
-                        default=share / 'config' / 'neurodyn_nav.yaml', help='parameter file')
+                        default=share / PACKAGED, help='parameter file')
     parser.add_argument('--speed', type=float, default=4.0,
                         help='run the robot this many times faster than the parameter file '
                              'says (same path geometry; 1: the paper 1 m/s, about 5 min; '
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
             options.real_time_factor)
         overrides = ros_params.merge(
             ros_params.speed_overrides(options.speed, base),
-            ros_params.scenario_overrides(scenario, base), clock,
+            ros_params.scenario_overrides(scenario), clock,
             {'scenario_driver': {'timeout': options.timeout or 600.0 / options.speed}})
     except (ScenarioError, ValueError, OSError) as error:
         print(f'neurodyn-nav demo: error: {error}', file=sys.stderr)

@@ -31,6 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from neurodyn_nav.bag import common, compare
+from neurodyn_nav.core.config import PACKAGED
 from neurodyn_nav.core.planner import REACHED
 from neurodyn_nav.launcher import share_dir, System
 from neurodyn_nav.ros import convert, spin
@@ -87,7 +88,7 @@ def _parameters(run: compare.Run, options) -> dict:
     """Return the fresh nodes' parameters: the recorded ones, else the file at the speed."""
     if run.parameters is not None:
         return run.parameters
-    path = options.params or share_dir() / 'config' / 'neurodyn_nav.yaml'
+    path = options.params or share_dir() / PACKAGED
     try:
         base = ros_params.read_params_file(path)
         speed = ros_params.speed_overrides(options.speed, base)

@@ -24,6 +24,7 @@ import shutil
 import sys
 import time
 
+from neurodyn_nav.core.config import PACKAGED
 from neurodyn_nav.core.scenario import load_scenario, ScenarioError
 
 DEFAULT_RUNS = 100
@@ -95,12 +96,12 @@ def run_one(scenario: pathlib.Path, *, speed: float, out: pathlib.Path, index: i
     """Run ``scenario`` through the ROS system once, recorded; return its row."""
     from neurodyn_nav.ros import params as ros_params
     from neurodyn_nav.launcher import share_dir, System
-    params_file = share_dir() / 'config' / 'neurodyn_nav.yaml'
+    params_file = share_dir() / PACKAGED
     base = ros_params.read_params_file(params_file)
     loaded = load_scenario(scenario)
     timeout = 600.0 / speed
     overrides = ros_params.merge(ros_params.speed_overrides(speed, base),
-                                 ros_params.scenario_overrides(loaded, base),
+                                 ros_params.scenario_overrides(loaded),
                                  {'scenario_driver': {'timeout': timeout}})
     bag = out / 'bags' / f'{index:03d}_{scenario.stem}'
     row = {'run': index, 'scenario': scenario.stem, 'reached': False, 'collided': False,

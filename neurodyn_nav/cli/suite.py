@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from neurodyn_nav.core.config import load_params, share_path
+from neurodyn_nav.core.config import load_params, PACKAGED, share_path
 from neurodyn_nav.core.field import FieldParams, NeuralField
 from neurodyn_nav.core.runner import run
 from neurodyn_nav.core.world import World
@@ -89,7 +89,7 @@ def lattice_optimum(world, field_params=None, *, pose=None, with_events=False):
 # ------------------------------------------------------------------------- one world
 def default_params_path():
     """Return the packaged parameter file (config/neurodyn_nav.yaml)."""
-    return share_path('config/neurodyn_nav.yaml')
+    return share_path(PACKAGED)
 
 
 def robot_radius_of(params_path):

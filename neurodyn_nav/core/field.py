@@ -759,12 +759,6 @@ class NeuralField:
                 continue
             yield slot, (k2, jy, jx)
 
-    def segment_free(self, neuron, neighbour):
-        """Return True when the segment between the two neurons' cells touches no obstacle."""
-        (_, iy, ix), (_, jy, jx) = neuron, neighbour
-        return not any(self._obstacles[iy + cy, ix + cx]
-                       for cx, cy in segment_cells(jx - ix, jy - iy))
-
     def next_location(self, neuron):
         """
         Return the command location of eqn (7): the neighbour with the largest activity.

@@ -93,7 +93,7 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def clamp_inputs(state: CarState, u1: float, u2: float, params: CarParams) -> tuple:
+def clamp_inputs(u1: float, u2: float, params: CarParams) -> tuple:
     """
     Clamp ``(u1, u2)`` to ``|u1| <= v_max`` and ``|u2| <= phi_rate_max``.
 
@@ -171,7 +171,7 @@ def step(state: CarState, u1: float, u2: float, dt: float, params: CarParams) ->
     """
     if not (dt >= 0.0 and math.isfinite(dt)):
         raise ValueError(f'dt must be non-negative and finite, got {dt}')
-    u1, u2 = clamp_inputs(state, u1, u2, params)
+    u1, u2 = clamp_inputs(u1, u2, params)
     phi = min(max(state.phi, -params.phi_max), params.phi_max)
     x, y, yaw = state.x, state.y, state.yaw
     ramp = 0.0  # [s] time during which phi moves

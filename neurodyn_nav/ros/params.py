@@ -315,13 +315,13 @@ def sim_time_overrides(real_time_factor: float) -> dict:
     return out
 
 
-def scenario_overrides(scenario, base: dict) -> dict:
+def scenario_overrides(scenario) -> dict:
     """
     Return per-node overrides for a scenario: its headings, its radius and its start pose.
 
     The planner gets the scenario's ``headings``, and its ``robot_radius`` when it gives one
     (it overrides the file's, as in the headless runner: docs/closed_loop.md, decision 2); the
-    simulator starts at the scenario's start. ``base`` is kept for the callers' signature.
+    simulator starts at the scenario's start.
     """
     planner = {'headings': int(scenario.headings)}
     if scenario.robot_radius is not None:
