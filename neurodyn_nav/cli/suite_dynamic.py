@@ -148,7 +148,7 @@ def main(argv=None) -> int:
         result = evaluate(world, 'neural')['_result']
         plot_run(result, args.plot)
         plot_name = pathlib.Path(args.plot).name
-        print(f"worst world: {_line(bad)}; drawn in {args.plot}")
+        print(f'worst world: {_line(bad)}; drawn in {args.plot}')
     if args.doc:
         command = 'neurodyn-nav suite --dynamic' + (
             '' if args.worlds == DEFAULT_WORLDS else f' --worlds {args.worlds}')
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
                 'each on a generated world of 40-60 cells (rooms, maze, clutter). *Driven into*: '
                 'a collision the car drove into; *struck*: a moving box or door came onto the '
                 'car (its pose before its last step was inside it too). The catch bound: the '
-                "initial distance over the speed difference, in open space.", '', text, '']
+                'initial distance over the speed difference, in open space.', '', text, '']
         if plot_name:
             body += [f'The worst neural run: {_line(bad)}.', '',
                      f'![worst dynamic world](figures/{plot_name})', '']

@@ -118,7 +118,7 @@ def _walk(rng, free, start, waypoints):
 
 
 def generate_dynamic(seed: int, folder, *, size=SIZE, robot_radius: float = 1.0) -> DynamicWorld:
-    """Return the :class:`DynamicWorld` of ``seed``; its map and scenario are written in ``folder``."""
+    """Return the :class:`DynamicWorld` of ``seed``, its map and scenario written in ``folder``."""
     kind = KINDS[int(seed) % len(KINDS)]
     world = generate(seed, size=size, robot_radius=robot_radius, sudden=False)
     scenario = world.scenario(folder)
@@ -134,8 +134,8 @@ def generate_dynamic(seed: int, folder, *, size=SIZE, robot_radius: float = 1.0)
         i = _narrowest(route, raw_free)
         a, b = route[max(0, i - 6)], route[min(len(route) - 1, i + 6)]
         side = float(rng.uniform(1.0, 1.5))
-        boxes = [MovingBox((side, side), Track((_centre(b), _centre(a)),
-                                                float(rng.uniform(0.3, 0.5))))]
+        track = Track((_centre(b), _centre(a)), float(rng.uniform(0.3, 0.5)))
+        boxes = [MovingBox((side, side), track)]
     if kind == 'door':
         cx, cy = _centre(route[_narrowest(route, raw_free)])
         period = float(rng.uniform(16.0, 30.0))

@@ -116,7 +116,7 @@ class MovingBox:
 
 @dataclass(frozen=True)
 class PeriodicBox:
-    """A box that is there for ``closed_for`` seconds of every ``period`` (a door), from ``phase``."""
+    """A box there for ``closed_for`` seconds of every ``period`` (a door), from ``phase``."""
 
     box: Box               # (x0, y0, x1, y1) [m]
     period: float          # [s] > 0
@@ -193,7 +193,7 @@ class Motion:
     """
 
     def __init__(self, boxes: Sequence, goal: Optional[MovingGoal], geometry) -> None:
-        """Hold ``boxes`` (:class:`MovingBox`, :class:`PeriodicBox`) and ``goal`` over ``geometry``."""
+        """Hold ``boxes`` (MovingBox, PeriodicBox) and ``goal`` over ``geometry``."""
         self.boxes = tuple(boxes)
         self.moving_goal = goal
         self.geometry = geometry
@@ -240,5 +240,5 @@ class Motion:
         return mask
 
     def goal(self, t: float):
-        """Return the moving goal (x, y, yaw) at ``t`` [s], or None when the goal stands."""
+        """Return where the moving goal is at ``t`` [s], (x, y, yaw); None when it stands."""
         return None if self.moving_goal is None else self.moving_goal.at(t)

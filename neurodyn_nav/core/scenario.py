@@ -101,7 +101,7 @@ class Scenario:
 
     @property
     def moves(self) -> bool:
-        """Return True when something in the scenario moves (boxes, doors, the goal)."""
+        """Return True when the scenario has boxes, doors or a goal that move."""
         return bool(self.moving_obstacles or self.periodic_obstacles or self.moving_goal)
 
 

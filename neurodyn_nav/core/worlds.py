@@ -28,7 +28,7 @@ import math
 import pathlib
 
 from neurodyn_nav.core.scenario import Event, load_scenario, Pose, Trigger
-from neurodyn_nav.core.world import FREE, GridGeometry, inflate, OCCUPIED, OccupancyMap, save_map
+from neurodyn_nav.core.world import FREE, GridGeometry, inflate, OccupancyMap, OCCUPIED, save_map
 import numpy as np
 
 #: World kinds, in the order ``seed % 3`` picks them.

@@ -47,7 +47,7 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 
 
 def quaternion_to_yaw(q) -> float:
-    """Return the yaw [rad] of quaternion ``q``, None for all-zero (:func:`yaw_from_quaternion`)."""
+    """Return the yaw [rad] of quaternion ``q``, None for all-zero (yaw_from_quaternion)."""
     return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 

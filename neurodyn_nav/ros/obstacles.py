@@ -30,8 +30,8 @@ import math
 import sys
 
 from nav_msgs.msg import OccupancyGrid
-from neurodyn_nav.core.world import (FREE, GridGeometry, load_map, MapError, OCCUPIED,
-                                     occupied_cells, OccupancyMap, resample, World)
+from neurodyn_nav.core.world import (FREE, GridGeometry, load_map, MapError, OccupancyMap,
+                                     OCCUPIED, occupied_cells, resample, World)
 from neurodyn_nav.ros import convert, spin
 from neurodyn_nav.ros.clock import NodeTime
 from neurodyn_nav.ros.convert import LATCHED
