@@ -281,3 +281,19 @@ def test_the_animation_of_a_moving_run_is_a_gif_of_its_frames(tmp_path):
     result = animate_run(load_scenario(SCENARIOS / 'moving_target.yaml'), out, every=1.0)
     with Image.open(out) as image:
         assert image.n_frames == result['frames'] >= 14  # one a second of a 14 s run
+
+
+def test_a_moving_goal_that_drops_its_heading_takes_every_heading():
+    from neurodyn_nav.core.planner import Planner
+    from neurodyn_nav.core.world import load_map
+    planner = Planner(robot_radius=1.0, xy_goal_tolerance=0.75)
+    planner.set_map(load_map(MAP))
+    planner.set_goal(20.5, 15.5, 0.0)
+    ix, iy = planner.field.target_cell
+    north = planner.field.heading_bin(math.pi / 2)
+    assert not planner.field.at_target((north, iy, ix))
+    planner.move_goal(20.6, 15.5)  # the same cell, any heading now
+    assert planner.field.at_target((north, iy, ix)) and planner.goal[2] is None
+    planner.move_goal(20.7, 15.5, math.pi / 2)  # and a heading again
+    assert planner.field.at_target((north, iy, ix))
+    assert not planner.field.at_target((planner.field.heading_bin(0.0), iy, ix))

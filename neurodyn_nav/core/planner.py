@@ -278,17 +278,19 @@ class Planner:
         """
         Move the goal to (x, y, yaw) as one goal that walks (a target that moves, the paper's).
 
-        The target input moves and the landscape is kept: no cold start, the hunting count and a
-        caught (reached) state stay. A goal in the same cell only updates the point the last
-        metres and the tolerances aim at. Raises GoalError (off the map, in an obstacle: the
-        goal stays where it was); with no goal yet it is :meth:`set_goal`.
+        The target input moves and the landscape is kept: no cold start, and the hunting count
+        stays. A caught (reached) goal holds until it is :data:`FOLLOW_AGAIN` tolerances from the
+        robot, then the robot follows it again. A goal in the same cell, of the same heading bin,
+        only updates the point the last metres and the tolerances aim at. Raises GoalError (off
+        the map, in an obstacle: the goal stays where it was); with no goal yet it is
+        :meth:`set_goal`.
         """
         if self.goal is None or self.field is None:
             return self.set_goal(x, y, yaw)
-        g = self.field.geometry
-        if g.cell_of(x, y) != g.cell_of(self.goal[0], self.goal[1]) or yaw is not None and (
-                self.goal[2] is None or
-                self.field.heading_bin(yaw) != self.field.heading_bin(self.goal[2])):
+        g, old = self.field.geometry, self.goal[2]
+        same_heading = (yaw is None) == (old is None) and (
+            yaw is None or self.field.heading_bin(yaw) == self.field.heading_bin(old))
+        if g.cell_of(x, y) != g.cell_of(self.goal[0], self.goal[1]) or not same_heading:
             self.field.set_target(x, y, yaw)
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
         if self.halt is not None and self.halt[0] == REACHED and self._pose is not None and \
