@@ -213,7 +213,7 @@ class ScenarioDriver(Node):
                 self._length += hop
         self._steps = self._counter.update(x, y)
         self._fire(x, y)
-        self._judge(x, y, yaw)
+        self._judge(x, y, yaw, previous=previous)
 
     # ------------------------------------------------------------------------------- the run
     def _fire(self, x: float, y: float) -> None:
@@ -249,14 +249,19 @@ class ScenarioDriver(Node):
             self._goal = type(self._goal)(*goal)
             self._send_goal()
 
-    def _judge(self, x: float, y: float, yaw: float) -> None:
+    def _judge(self, x: float, y: float, yaw: float, *, previous=None) -> None:
         goal = self._goal
         verdict = loop.judge(self._world, x, y, yaw, (goal.x, goal.y, goal.yaw),
                              tolerance=self._tolerance, yaw_tolerance=self._yaw_tolerance,
                              footprint=self._footprint)
         if verdict == loop.COLLIDED or self._collision_reported:
-            self._finish(reached=False, collided=True, why='collision at '
-                         f'({x:.2f}, {y:.2f})')
+            # a moving box or door that came onto the car is told apart, as in the runner: the
+            # pose before this one is inside it too (docs/scenarios.md, "Moving things")
+            struck = bool(self._moving_true.any()) and previous is not None and \
+                loop.collides(self._world, *previous, self._footprint)
+            self._finish(reached=False, collided=True, struck=struck, why=(
+                'a moving obstacle came onto the robot' if struck else 'collision') +
+                f' at ({x:.2f}, {y:.2f})')
         elif verdict == loop.REACHED:
             self._finish(reached=True, collided=False, why='goal reached')
 
@@ -301,7 +306,8 @@ class ScenarioDriver(Node):
                           self._timeout):
             self._finish(reached=False, collided=False, why='timed out', timed_out=True)
 
-    def _finish(self, *, reached: bool, collided: bool, why: str, timed_out: bool = False):
+    def _finish(self, *, reached: bool, collided: bool, why: str, timed_out: bool = False,
+                struck: bool = False):
         if self._phase == DONE:
             return
         self._phase = DONE
@@ -318,6 +324,8 @@ class ScenarioDriver(Node):
             'goal': [self._goal.x, self._goal.y, self._goal.yaw],
             'layers_unacknowledged': self._unacked,
         }
+        if self._motion.active:
+            self.result['struck'] = struck
         (self.get_logger().info if reached else self.get_logger().error)(f'run ended: {why}')
 
     @property
