@@ -221,6 +221,20 @@ def _evaluate_args(args):
         return {'seed': int(seed), 'error': f'{type(error).__name__}: {error}'}
 
 
+def each_result(function, jobs, workers):
+    """Yield ``function(job)`` of every job, in ``workers`` spawned processes (1: here)."""
+    if workers == 1 or len(jobs) == 1:
+        yield from map(function, jobs)
+        return
+    import multiprocessing
+    pool = multiprocessing.get_context('spawn').Pool(workers)
+    try:
+        yield from pool.imap_unordered(function, jobs)
+    finally:
+        pool.close()
+        pool.join()
+
+
 def run_suite(seeds, *, size=DEFAULT_SIZE, trackings=('neural', 'conventional'), workers=2,
               params_path=None, progress=None):
     """Evaluate every seed (``workers`` processes, at most 2); return the rows by seed."""
@@ -229,22 +243,10 @@ def run_suite(seeds, *, size=DEFAULT_SIZE, trackings=('neural', 'conventional'),
     jobs = [(int(s), tuple(size), tuple(trackings), str(params_path or default_params_path()))
             for s in seeds]
     rows = []
-    if workers == 1 or len(jobs) == 1:
-        results = map(_evaluate_args, jobs)
-        pool = None
-    else:
-        import multiprocessing
-        pool = multiprocessing.get_context('spawn').Pool(workers)
-        results = pool.imap_unordered(_evaluate_args, jobs)
-    try:
-        for row in results:
-            rows.append(row)
-            if progress:
-                progress(row, len(rows), len(jobs))
-    finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
+    for row in each_result(_evaluate_args, jobs, workers):
+        rows.append(row)
+        if progress:
+            progress(row, len(rows), len(jobs))
     return sorted(rows, key=lambda r: r['seed'])
 
 

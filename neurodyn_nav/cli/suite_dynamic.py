@@ -16,6 +16,7 @@ import sys
 import tempfile
 import time
 
+from neurodyn_nav.cli.suite import each_result
 from neurodyn_nav.core.dynamic_worlds import evaluate, generate_dynamic, KINDS
 
 BEGIN, END = '<!-- dynamic-suite:begin -->', '<!-- dynamic-suite:end -->'
@@ -38,22 +39,11 @@ def run_suite(seeds, trackings, *, workers=2, progress=None):
     """Return the rows of every seed and controller (``workers`` processes, 1 or 2)."""
     jobs = [(int(seed), tuple(trackings)) for seed in seeds]
     rows = []
-    if workers == 1 or len(jobs) == 1:
-        results, pool = map(_job, jobs), None
-    else:
-        import multiprocessing
-        pool = multiprocessing.get_context('spawn').Pool(workers)
-        results = pool.imap_unordered(_job, jobs)
-    try:
-        for world_rows in results:
-            rows.extend(world_rows)
-            if progress:
-                for row in world_rows:
-                    progress(row, len({r['seed'] for r in rows}), len(jobs))
-    finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
+    for world_rows in each_result(_job, jobs, workers):
+        rows.extend(world_rows)
+        if progress:
+            for row in world_rows:
+                progress(row, len({r['seed'] for r in rows}), len(jobs))
     return sorted(rows, key=lambda r: (r['seed'], r['tracking']))
 
 
