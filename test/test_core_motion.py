@@ -233,6 +233,7 @@ def test_a_goal_stream_is_one_goal_and_a_jump_or_a_pause_a_new_one():
     stream = GoalStream(window=1.0, distance=2.0)
     assert not stream.moves(10.0, 10.0, 0.0)          # the first goal
     assert stream.moves(10.1, 10.0, 0.1)              # 10 Hz, 0.1 m: it walks
+    assert not stream.moves(10.1, 10.0, 0.15)         # the same goal again: a new goal (Nav2)
     assert not stream.moves(20.0, 10.0, 0.2)          # a jump: a new goal
     assert not stream.moves(20.1, 10.0, 1.5)          # after a pause: a new goal
     assert stream.moves(20.2, 10.0, 1.6)

@@ -14,6 +14,8 @@ import numpy as np
 
 #: How a track is driven past its last waypoint.
 MODES = ('once', 'back_and_forth', 'loop')
+#: [m] a goal this close to the last one is the same goal sent again (GoalStream)
+SAME_PLACE = 1e-3
 #: [Hz] how often the runner moves the boxes and the goal (the scenario driver's default rate)
 RATE = 10.0
 #: [s] the planner may be given each moving box over where it will be within this time
@@ -156,9 +158,11 @@ class GoalStream:
     """
     Goals that come as a stream are one goal that moves (a target streamed by a tracker).
 
-    A goal that comes within ``window`` [s] of the last one and within ``distance`` [m] of it
-    moves the goal (:meth:`neurodyn_nav.core.planner.Planner.move_goal`); any other is a new
-    goal (docs/scenarios.md, "Moving things"). The planner node applies it to ``goal_pose``.
+    A goal that comes within ``window`` [s] of the last one and within ``distance`` [m] of it,
+    but not at its very place, moves the goal (:meth:`neurodyn_nav.core.planner.Planner.
+    move_goal`); any other is a new goal (docs/scenarios.md, "Moving things"). The same goal
+    sent again is a new goal, as in Nav2 (a robot placed back at its start and sent the goal it
+    had reached drives again). The planner node applies it to ``goal_pose``.
     """
 
     window: float = 1.0    # [s]
@@ -176,7 +180,7 @@ class GoalStream:
         """Take a goal at (x, y) [m] that came at ``t`` [s]; return True when it moves the last."""
         last, self._last = self._last, (float(x), float(y), float(t))
         return last is not None and 0.0 <= t - last[2] <= self.window and \
-            math.hypot(x - last[0], y - last[1]) <= self.distance
+            SAME_PLACE < math.hypot(x - last[0], y - last[1]) <= self.distance
 
     def forget(self) -> None:
         """Forget the last goal (cancelled, or a clock that jumped back)."""
