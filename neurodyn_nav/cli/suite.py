@@ -341,17 +341,17 @@ def table(rows, trackings=('neural', 'conventional')):
     return '\n'.join(lines)
 
 
-def write_section(path, text):
-    """Write ``text`` between the suite markers of ``path`` (creating either); keep the rest."""
+def write_section(path, text, *, begin=BEGIN, end=END, title='Closed loop'):
+    """Write ``text`` between the markers of ``path`` (creating either); keep the rest."""
     path = pathlib.Path(path)
-    block = f'{BEGIN}\n{text.rstrip()}\n{END}'
+    block = f'{begin}\n{text.rstrip()}\n{end}'
     if not path.exists():
-        path.write_text(f'# Closed loop\n\n{block}\n')
+        path.write_text(f'# {title}\n\n{block}\n')
         return
     content = path.read_text()
-    if BEGIN in content and END in content and content.index(BEGIN) < content.index(END):
-        head, rest = content.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1]
+    if begin in content and end in content and content.index(begin) < content.index(end):
+        head, rest = content.split(begin, 1)
+        tail = rest.split(end, 1)[1]
         path.write_text(head + block + tail)
     else:
         path.write_text(content.rstrip() + f'\n\n{block}\n')

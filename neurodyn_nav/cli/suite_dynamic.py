@@ -16,7 +16,7 @@ import sys
 import tempfile
 import time
 
-from neurodyn_nav.cli.suite import each_result
+from neurodyn_nav.cli.suite import each_result, write_section
 from neurodyn_nav.core.dynamic_worlds import evaluate, generate_dynamic, KINDS
 
 BEGIN, END = '<!-- dynamic-suite:begin -->', '<!-- dynamic-suite:end -->'
@@ -88,21 +88,6 @@ def worst(rows):
                                       r['catch_ratio'] or 0.0, r['time_s']), default=None)
 
 
-def write_section(path, text):
-    """Write ``text`` between the markers of ``path`` (creating it); keep the rest."""
-    path = pathlib.Path(path)
-    block = f'{BEGIN}\n{text.rstrip()}\n{END}'
-    if not path.exists():
-        path.write_text(f'# Dynamic worlds\n\n{block}\n')
-        return
-    content = path.read_text()
-    if BEGIN in content and END in content:
-        head, rest = content.split(BEGIN, 1)
-        path.write_text(head + block + rest.split(END, 1)[1])
-    else:
-        path.write_text(content.rstrip() + f'\n\n{block}\n')
-
-
 def main(argv=None) -> int:
     """Run the dynamic suite; exit 0 (2 on bad input)."""
     parser = argparse.ArgumentParser(prog='neurodyn-nav suite --dynamic', description=__doc__,
@@ -154,5 +139,5 @@ def main(argv=None) -> int:
                      f'![worst dynamic world](figures/{plot_name})', '']
         if failed:
             body += ['Runs not reached or with a collision:', ''] + [f'- {f}' for f in failed]
-        write_section(args.doc, '\n'.join(body))
+        write_section(args.doc, '\n'.join(body), begin=BEGIN, end=END, title='Dynamic worlds')
     return 0
