@@ -24,8 +24,18 @@ $(VENV)/.installed: requirements.txt
 	$(VENV)/bin/python -m pip install --quiet -r requirements.txt
 	touch $@
 
+# tf2_msgs and nav2_msgs come from the ROS install where it has them (apt); else they are built
+# here from interfaces/ with rosidl, cmake and a C compiler (interfaces/README.md). The tests see
+# the workspace the build made (BASE_PATHS).
+BASE_PATHS = paths=.; test -d install/nav2_msgs && paths='. interfaces'
 build: venv
-	source $(VENV)/bin/activate && colcon build --base-paths . --event-handlers console_cohesion+
+	source $(VENV)/bin/activate && paths=.; \
+	  if ! python -c 'import tf2_msgs.msg, nav2_msgs.action' 2>/dev/null; then \
+	    if command -v cmake >/dev/null && command -v cc >/dev/null; then paths='. interfaces'; \
+	    else echo 'warning: no tf2_msgs/nav2_msgs and no cmake or cc to build them: no TF, no' \
+	      'Nav2 actions (docs/ros.md)'; fi; fi; \
+	  AMENT_PREFIX_PATH=$${AMENT_PREFIX_PATH:-$$VIRTUAL_ENV} colcon build --base-paths $$paths \
+	  --event-handlers console_cohesion+
 	@# numba's cache for the source tree (tests) and the installed package (nodes): compiled
 	@# once here (about 20 s the first time, 1 s after; the two at once, one per core), not by
 	@# every process that starts
@@ -42,7 +52,8 @@ demo-headless: build
 	  --json $(OUT)/house_door_closed.json --plot $(OUT)/house_door_closed.png
 
 test: build
-	source $(VENV)/bin/activate && colcon test --base-paths . --return-code-on-test-failure \
+	source $(VENV)/bin/activate && $(BASE_PATHS); colcon test --base-paths $$paths \
+	  --packages-select neurodyn_nav --return-code-on-test-failure \
 	  --event-handlers console_direct+ ; rc=$$?; \
 	  source $(VENV)/bin/activate && colcon test-result --verbose || rc=1; exit $$rc
 

@@ -1,0 +1,18 @@
+# The PyPI wheels of ROS 2 Jazzy export, in their <pkg>__rosidl_generator_py targets, the Python
+# include directory of the machine that built them (/opt/python/...), which CMake refuses when it
+# does not exist. This keeps only the directories that exist here: a no-op on an apt install.
+function(keep_existing_include_dirs)
+  foreach(_dep ${ARGN})
+    set(_target ${_dep}::${_dep}__rosidl_generator_py)
+    if(TARGET ${_target})
+      get_target_property(_dirs ${_target} INTERFACE_INCLUDE_DIRECTORIES)
+      set(_kept)
+      foreach(_dir ${_dirs})
+        if(EXISTS "${_dir}")
+          list(APPEND _kept "${_dir}")
+        endif()
+      endforeach()
+      set_target_properties(${_target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_kept}")
+    endif()
+  endforeach()
+endfunction()
