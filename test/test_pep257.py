@@ -7,5 +7,5 @@ import pytest
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257():
-    rc = main(argv=['.', 'test'])
+    rc = main(argv=['neurodyn_nav', 'test', 'launch', 'setup.py'])
     assert rc == 0, 'Found code style errors / warnings'

@@ -56,6 +56,14 @@ def prepare_kernel(params) -> None:
 class GoalError(ValueError):
     """A target that cannot be used (off the map, inside an obstacle, malformed)."""
 
+    OFF_MAP = 'off the map'
+    IN_OBSTACLE = 'inside an obstacle'
+
+    def __init__(self, message: str, *, kind: str = '') -> None:
+        """Keep ``kind`` (OFF_MAP, IN_OBSTACLE or '') beside the message."""
+        super().__init__(message)
+        self.kind = kind
+
 
 @dataclass
 class FieldParams:
@@ -277,10 +285,11 @@ class NeuralField:
             g = self.geometry
             raise GoalError(f'goal ({x:.3f}, {y:.3f}) is off the map (x in [{g.origin_x}, '
                             f'{g.origin_x + g.nx * g.resolution}], y in [{g.origin_y}, '
-                            f'{g.origin_y + g.ny * g.resolution}])')
+                            f'{g.origin_y + g.ny * g.resolution}])', kind=GoalError.OFF_MAP)
         ix, iy = cell
         if self._obstacles[iy, ix]:
-            raise GoalError(f'goal ({x:.3f}, {y:.3f}) is inside an obstacle (cell {ix}, {iy})')
+            raise GoalError(f'goal ({x:.3f}, {y:.3f}) is inside an obstacle (cell {ix}, {iy})',
+                            kind=GoalError.IN_OBSTACLE)
         if yaw is None:
             ks = np.arange(self.n_theta)
             self._target_heading = None

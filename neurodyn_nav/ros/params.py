@@ -230,6 +230,15 @@ GOAL_STREAM_DESCRIPTIONS = {
     'distance': '... and this close to it [m] moves the goal (a target that walks: the '
                 'landscape is kept, no cold start); 0: every goal_pose is a new goal',
 }
+#: The action servers (core.navigation.NavigationParams fields; ros/navigator.py).
+NAVIGATION_DESCRIPTIONS = {
+    'feedback_period': 'NavigateToPose feedback at most this often [s]',
+    'unreachable_timeout': 'a NavigateToPose goal unreachable this long is aborted '
+                           '(NO_VALID_PATH, GOAL_OCCUPIED, START_OCCUPIED) [s] (0: at once)',
+    'navigation_timeout': 'a NavigateToPose goal not reached within this is aborted (TIMEOUT) '
+                          '[s] (0: never)',
+    'path_budget': 'compute time of a ComputePathToPose, then TIMEOUT [s]',
+}
 #: The obstacle layer of the laser scan (ObstacleLayerParams fields: Nav2's names).
 LAYER_DESCRIPTIONS = {
     'obstacle_max_range': 'readings up to this mark the cell they end in [m]',

@@ -27,16 +27,17 @@ from neurodyn_nav.core import planner as core
 from neurodyn_nav.core.config import packaged_params
 from neurodyn_nav.core.field import FieldParams, GoalError
 from neurodyn_nav.core.motion import GoalStream
+from neurodyn_nav.core.navigation import NavigationParams
 from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer
 from neurodyn_nav.core.world import MapError, occupied_cells
-from neurodyn_nav.ros import convert
+from neurodyn_nav.ros import convert, navigator
 from neurodyn_nav.ros.clock import age_reason, NodeTime
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
 from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
 from neurodyn_nav.ros.params import (BIG, declare_dataclass, declare_field, declare_footprint,
                                      GOAL_STREAM_DESCRIPTIONS, LAYER_DESCRIPTIONS,
-                                     ParameterError)
+                                     NAVIGATION_DESCRIPTIONS, ParameterError)
 from neurodyn_nav.ros.pose_input import PoseInput
 from neurodyn_nav.ros.spin import spin_node
 from sensor_msgs.msg import LaserScan
@@ -197,6 +198,18 @@ class PlannerNode(ManagedNode):
         self.create_subscription(Bool, 'collision', self._on_collision, LATCHED)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  RELIABLE)
+        self._navigator = None
+        try:
+            navigation_params = NavigationParams(**declare_dataclass(
+                params, NavigationParams, NAVIGATION_DESCRIPTIONS)).validate()
+        except ValueError as error:
+            raise ParameterError(f'navigation: {error}') from None
+        if navigator.available():
+            self._navigator = navigator.Navigator(self, navigation_params, frame=self._frame)
+        else:
+            self.get_logger().warning('nav2_msgs is not installed: no navigate_to_pose or '
+                                      'compute_path_to_pose actions (goal_pose and cancel_goal '
+                                      'work; interfaces/README.md)')
         self._timer = self.timer(1.0 / rate, self._cycle)
         # runs only while the activity spreads (decision 20), and the node is active
         self._spread_timer = self.create_timer(SLICE_POLL, self._spread, autostart=False)
@@ -260,6 +273,17 @@ class PlannerNode(ManagedNode):
         self._cycle()
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        if self._navigator is not None:
+            self._navigator.end('replaced by a goal on goal_pose')
+        self.apply_goal(msg, stream=True)
+
+    def apply_goal(self, msg: PoseStamped, *, stream: bool = False):
+        """
+        Take a goal (``goal_pose``, or a NavigateToPose goal); return None or why it is refused.
+
+        ``stream``: a goal that comes soon after the last and near it moves it (GoalStream);
+        an action's goal is always a new goal.
+        """
         try:
             convert.check_frame(msg.header, self._frame, 'goal')
             x, y, yaw = convert.pose_from_msg(msg.pose)
@@ -267,29 +291,59 @@ class PlannerNode(ManagedNode):
             if self._planner.field is None:
                 self._pending_goal = msg
                 self.get_logger().info('goal received before the map: kept until a map comes')
-                return
-            if self._goal_stream.moves(x, y, self._time.now()) and \
-                    self._planner.goal is not None:
+                return None
+            moves = self._goal_stream.moves(x, y, self._time.now())
+            if stream and moves and self._planner.goal is not None:
                 self._planner.move_goal(x, y, yaw)  # a streamed goal: the target walks
             else:
                 self._planner.set_goal(x, y, yaw)
         except (GoalError, ValueError) as error:
             self._reject('goal', str(error))
-            return
+            return error
         self._problem = ''
         heading = 'any heading' if yaw is None else f'heading {yaw:.3f} rad'
         self._goal_log.note(f'goal: ({x:.2f}, {y:.2f}), {heading}')
         self._cycle()  # the change takes effect now, not at the next tick (decision 21)
+        return None
 
     def _on_cancel(self, msg: Empty) -> None:
+        if self._navigator is not None:
+            self._navigator.end('cancelled on cancel_goal')
+        self.stop_goal()
+
+    def stop_goal(self) -> None:
+        """Cancel the goal (``cancel_goal``, or a NavigateToPose cancel): the robot stops."""
         if self._planner.goal is None and self._pending_goal is None:
-            self.get_logger().info('cancel_goal: there is no goal to cancel')
+            self.get_logger().info('cancel: there is no goal to cancel')
             return
         self._pending_goal = None
         self._planner.cancel_goal()
         self._goal_stream.forget()
         self.get_logger().info('goal cancelled: the robot stops until a new goal')
         self._cycle()
+
+    # the Navigator's view of the node (ros/navigator.py)
+    @property
+    def planner(self):
+        """Return the core planner."""
+        return self._planner
+
+    @property
+    def recoveries(self) -> int:
+        """Return how many back-ups the node has run since it started."""
+        return self._recoveries
+
+    def clock_now(self) -> float:
+        """Return the node clock [s]."""
+        return self._time.now()
+
+    def robot_pose(self):
+        """Return the newest map-frame pose (x, y, yaw), or None."""
+        return None if self._odom is None else self._odom[:3]
+
+    def speed(self) -> float:
+        """Return the newest odometry speed [m/s]."""
+        return self._pose.velocity[0]
 
     def _on_scan(self, msg: LaserScan) -> None:
         """Mark and clear the cells of a laser scan (the sensed layer of the planner's world)."""
@@ -399,6 +453,13 @@ class PlannerNode(ManagedNode):
             self._spread_timer.cancel()
             self._cycle(spread=False)  # publish at once
 
+    def on_cleanup(self, state):
+        """Cleanup: the action servers go with the rest of what configure made."""
+        if getattr(self, '_navigator', None) is not None:
+            self._navigator.destroy()
+            self._navigator = None
+        return super().on_cleanup(state)
+
     def deactivate(self) -> None:
         """Stop the robot: an empty plan, and no spreading until active again."""
         self._spread_timer.cancel()
@@ -457,6 +518,8 @@ class PlannerNode(ManagedNode):
             self._command_pub.publish(convert.pose_stamped(*status.command, frame_id=self._frame,
                                                            stamp=stamp))
         self._publish_status(status, stamp)
+        if self._navigator is not None:
+            self._navigator.on_cycle(status, self._odom if fresh else None, now)
         if spread and self._spread_fraction > 0.0 and self._spread_timer.is_canceled() \
                 and self._planner.spreading():
             self._spread_began, self._spread_busy = time.perf_counter(), 0.0
