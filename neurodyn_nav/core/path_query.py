@@ -92,11 +92,13 @@ class PathQuery:
         first = field.iterations
         threads = planner.field_params.spread_threads
         while True:
-            if field.in_reach(start_neuron):
+            # the ascent of the settled landscape: the first ascent to reach the target is the
+            # transient's, which can be much longer (1.5 x the optimum on a generated world)
+            if field.settled and field.in_reach(start_neuron):
                 neurons = field.rollout(start_neuron, MAX_STEPS)
                 if field.at_target(neurons[-1]):
                     break
-            elif field.unreachable_from(start_neuron):
+            if field.unreachable_from(start_neuron):
                 return PathResult(NO_VALID_PATH, 'the activity of the goal stopped spreading '
                                   'without reaching the start: no path on the lattice',
                                   updates=field.iterations - first,
