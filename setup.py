@@ -44,6 +44,7 @@ setup(
             'scenario = neurodyn_nav.ros.scenario_node:main',
             'manager = neurodyn_nav.ros.manager:main',
             'obstacles = neurodyn_nav.ros.obstacles:main',
+            'navigate = neurodyn_nav.ros.navigate:main',
             'record = neurodyn_nav.bag.record:main',
             'replay = neurodyn_nav.bag.replay:main',
             'reproduce = neurodyn_nav.cli.reproduce:main',

@@ -22,7 +22,7 @@ import rclpy
 from rclpy.action import ActionClient
 from ros_nav import boxes_msg, map_msg, MAPS, overrides, Probe, spin_for, spin_until, \
     start_stack, stop_all
-from ros_util import install_prefix
+from ros_util import install_prefix, start
 
 START = (5.0, 15.0, 0.0)
 GOAL = (45.0, 15.0)
@@ -253,3 +253,31 @@ def test_compute_path_to_pose(system):
         got, _ = compute(probe, goal, start=(5.0, 8.0, 0.0))
         assert got.status == GoalStatus.STATUS_ABORTED
         assert got.result.error_code == code, got.result.error_msg
+
+
+def run_navigate(probe, *args, timeout=60.0):
+    """Run the ``navigate`` executable while the probe spins; return (exit code, output)."""
+    process = start('navigate', *args)
+    assert spin_until(probe.node, lambda: process.poll() is not None, timeout), 'navigate hangs'
+    return process.returncode, process.stdout.read()
+
+
+def test_the_navigate_command(system):
+    probe = system
+    place(probe)
+    code, output = run_navigate(probe, '15', '22')
+    assert code == 0 and 'navigate: succeeded' in output, output
+    assert 'm to go' in output
+    x, y, _ = probe.pose()
+    assert math.hypot(x - 15.0, y - 22.0) <= 0.85
+    code, output = run_navigate(probe, '30', '26')
+    assert code == 3 and 'error_code 206' in output, output
+    code, output = run_navigate(probe, '45', '22', '--path', '--start', '5', '8', '0')
+    assert code == 0 and 'navigate: path of' in output, output
+    process = start('navigate', '45', '15')
+    assert spin_until(probe.node, lambda: probe.state == 'planning', 20.0)
+    spin_for(probe.node, 1.0)
+    process.send_signal(2)  # Ctrl-C cancels the goal: the robot stops
+    assert spin_until(probe.node, lambda: process.poll() is not None, 10.0)
+    assert process.returncode == 4, process.stdout.read()
+    assert spin_until(probe.node, lambda: probe.state == 'cancelled', 5.0), probe.state
