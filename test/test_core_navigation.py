@@ -83,6 +83,10 @@ def test_path_query_errors_name_nav2s_codes():
         assert found.error == expected, (code, found.reason)
         assert found.reason and not found.poses
     assert query.compute(start, (28.5, 18.5, None), budget=1e-9).error == path_query.TIMEOUT
+    # after a goal no path reaches (its activity in the ring decays, never settles), a query
+    # still settles: each runs on a field from rest (found by the navigate command's test)
+    assert query.compute(start, (15.5, 9.5, None)).error == path_query.NO_VALID_PATH
+    assert query.compute(start, (28.5, 18.5, None), budget=5.0).ok
     assert PathQuery(Planner()).compute(start, start).error == path_query.UNKNOWN
 
 

@@ -48,12 +48,12 @@ class PathResult:
 
 
 class PathQuery:
-    """Path queries over a :class:`Planner`'s world (a field of their own, kept while it fits)."""
+    """Path queries over a :class:`Planner`'s world, each on a field of its own."""
 
     def __init__(self, planner: Planner) -> None:
         """Serve queries over ``planner``'s world (read, never changed)."""
         self._planner = planner
-        self._field = None
+        self._field = None  # the last query's field (tests read it)
 
     def compute(self, start: Pose, goal: Pose, *, budget: float = 5.0) -> PathResult:
         """
@@ -79,9 +79,9 @@ class PathQuery:
             if mask[iy, ix]:
                 return PathResult(code, f'{name} ({pose[0]:.3f}, {pose[1]:.3f}) is inside an '
                                   f'obstacle or within robot_radius of one (cell {ix}, {iy})')
-        if self._field is None or self._field.geometry != g:
-            self._field = NeuralField(g, planner.field_params)
-        field = self._field
+        # a field from rest for each query: activity left by an earlier query's target decays
+        # for ever in the log domain and would keep the field from settling
+        field = self._field = NeuralField(g, planner.field_params)
         field.set_obstacles(mask)
         try:
             field.set_target(goal[0], goal[1], goal[2])
