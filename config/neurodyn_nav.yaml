@@ -46,17 +46,21 @@ neural_field_planner:
     movement_time_allowance: 10.0  # [s] ... within this long, or back up 1 m and replan
     # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
     # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    pose_source: odom         # odom: the odom topic (+ pose_topic) | tf: map -> odom_frame ->
+                              # base_frame on /tf and /tf_static (odom and pose_topic unused)
     odom_frame: odom
     pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
     pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
-    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+    pose_tolerance: 0.1       # [s] a localization pose (or TF map -> odom) may be this far ahead
+                              # of the odometry (it waits for it)
     hardware_id: ''           # the robot's name in /diagnostics ('': the namespace, or robot)
     footprint: ''             # Nav2's [[x, y], ...] in base_link: obstacles are inflated by
                               # its circumscribed radius instead of robot_radius ('': round)
     footprint_padding: 0.0    # [m]
     # the laser scan's obstacle layer (Nav2's obstacle layer: marks hits, clears along rays)
     scan_topic: scan          # sensor_msgs/LaserScan ('' for none)
-    base_frame: base_link     # the scan's frame (the sensor at the reference point)
+    base_frame: base_link     # the robot's frame: the scan's (the sensor at the reference
+                              # point) and, with pose_source tf, odom_frame's child
     obstacle_max_range: 5.0   # [m] readings up to this mark
     obstacle_min_range: 0.0   # [m]
     raytrace_max_range: 6.0   # [m] rays clear up to this
@@ -67,6 +71,11 @@ neural_field_planner:
     known_tolerance: 0.15     # [m] a hit this close to a map cell is the map's (0: Nav2's rule)
     goal_stream_window: 1.0   # [s] a goal_pose this soon after the last one and
     goal_stream_distance: 2.0 # [m] this close to it moves the goal (a target that walks)
+    # Nav2's actions navigate_to_pose and compute_path_to_pose (docs/ros.md, "Nav2's interfaces")
+    feedback_period: 0.2      # [s] NavigateToPose feedback at most this often
+    unreachable_timeout: 2.0  # [s] unreachable this long: the goal is aborted (NO_VALID_PATH)
+    navigation_timeout: 0.0   # [s] not reached within it: aborted (TIMEOUT; 0: never)
+    path_budget: 5.0          # [s] compute time of a ComputePathToPose, then TIMEOUT
     autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 tracking_controller:
@@ -107,10 +116,14 @@ tracking_controller:
     publish_stamped: false    # cmd_vel as TwistStamped (Jazzy's ros2_controllers; read-only)
     # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
     # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    pose_source: odom         # odom: the odom topic (+ pose_topic) | tf: map -> odom_frame ->
+                              # base_frame on /tf and /tf_static (odom and pose_topic unused)
     odom_frame: odom
+    base_frame: base_link     # the robot's frame (with pose_source tf: odom_frame's child)
     pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
     pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
-    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+    pose_tolerance: 0.1       # [s] a localization pose (or TF map -> odom) may be this far ahead
+                              # of the odometry (it waits for it)
     autostart: true           # configure and activate at start (false: the lifecycle manager)
 
 robot_simulator:
@@ -136,6 +149,7 @@ robot_simulator:
     # frames (REP 105): odometry in map is the truth; in odom it starts at the offset and drifts,
     # and localization_rate publishes the true map pose as a localizer would
     map_frame: map
+    odom_frame: odom          # frame_id is map_frame or this (then odometry drifts in it)
     odom_offset_x: 0.0        # [m] the odom frame in map, at the start and at each placement
     odom_offset_y: 0.0        # [m]
     odom_offset_yaw: 0.0      # [rad]
@@ -143,6 +157,11 @@ robot_simulator:
     odom_drift_yaw: 0.0       # [rad/m] heading error per metre
     localization_rate: 0.0    # [Hz] (0: no localization pose)
     localization_topic: amcl_pose
+    # TF (tf2_msgs/TFMessage on /tf), with every odometry message and at its stamp:
+    # odom_frame -> child_frame_id (the odometry pose) and map_frame -> odom_frame (true pose *
+    # inverse(odometry pose), the correction of a perfect localizer; the identity when frame_id
+    # is map_frame), so the tree is always map -> odom -> base_link
+    publish_tf: true
     footprint: ''             # Nav2's [[x, y], ...] in base_link: the collision test covers
                               # the rectangle ('': the reference point only)
     footprint_padding: 0.0    # [m]
@@ -173,10 +192,14 @@ scenario_driver:
     motion_lookahead: 0.0     # [s] each moving box also over where it goes within this
     # the pose (REP 105): odometry in frame_id is taken as it is; in odom_frame it is corrected
     # by the localization pose on pose_topic (the map -> odom it implies, until the next one)
+    pose_source: odom         # odom: the odom topic (+ pose_topic) | tf: map -> odom_frame ->
+                              # base_frame on /tf and /tf_static (odom and pose_topic unused)
     odom_frame: odom
+    base_frame: base_link     # the robot's frame (with pose_source tf: odom_frame's child)
     pose_topic: amcl_pose     # geometry_msgs/PoseWithCovarianceStamped in map ('' for none)
     pose_history: 2.0         # [s] odometry kept to look up a localization pose's stamp
-    pose_tolerance: 0.1       # [s] a localization pose may be this far ahead of the odometry
+    pose_tolerance: 0.1       # [s] a localization pose (or TF map -> odom) may be this far ahead
+                              # of the odometry (it waits for it)
 
 lifecycle_manager:
   ros__parameters:

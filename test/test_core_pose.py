@@ -305,3 +305,95 @@ def test_odometry_drift_grows_with_distance_and_localization_removes_it():
         pytest.approx(compose((1.0, 2.0, 0.3), (0.5, 0.1, 0.2)))
     with pytest.raises(ValueError, match='scale'):
         OdometryDrift(scale=0.7)
+
+
+# --- the correction itself (TF's map -> odom) ----------------------------------------------------
+
+def test_a_correction_given_as_it_is_gives_the_true_pose_at_its_stamp():
+    """A correction truth * inverse(odometry) at a stamp: the pose is the truth there."""
+    rng = np.random.default_rng(5)
+    drive = _Drive(rng, true_start=(20.0, 5.0, 1.0), odom_start=(-3.0, 2.0, -0.4), scale=1.03,
+                   bias=0.02)
+    estimator = PoseEstimator()
+    worst_between = 0.0
+    for i in range(1, 1001):  # 20 s at 50 Hz, a correction every fifth odometry (10 Hz)
+        t, true, odom = drive.step()
+        estimator.add_odometry(t, *odom, frame='odom')
+        if i % 5 == 0:
+            correction = compose(true, inverse(odom))
+            assert estimator.add_correction(t, *correction) == pytest.approx(correction)
+            assert estimator.correction_stamp == t
+            pose = estimator.pose()
+            assert pose[3] == t and _close(pose[:3], true, 1e-9)
+        elif estimator.pose() is not None:
+            x, y, _, _ = estimator.pose()
+            worst_between = max(worst_between, math.hypot(x - true[0], y - true[1]))
+    assert 0.0 < worst_between < 0.01  # the drift of 0.1 s, not more
+
+
+def test_a_correction_follows_the_ordering_rules_of_a_localization():
+    """Out of order and too far ahead refused, a little ahead waits; no odometry needed."""
+    estimator = PoseEstimator(PoseParams(history=1.0, tolerance=0.05))
+    # before any odometry: taken (it needs no odometry at its stamp)
+    turned = (10.0, 0.0, 0.5 * math.pi)
+    assert estimator.add_correction(0.5, *turned) == turned
+    assert estimator.pose() is None and 'no odometry has come yet' in estimator.why_not
+    for i in range(1, 101):
+        estimator.add_odometry(i * 0.05, i * 0.05, 0.0, 0.0, frame='odom')
+    assert _close(estimator.pose()[:3], (10.0, 5.0, 0.5 * math.pi))
+    good = estimator.pose()
+    cases = [
+        ((0.4, 0.0, 0.0, 0.0), 'older than the correction in use'),
+        ((5.2, 0.0, 0.0, 0.0), 'newer than the newest odometry'),
+        ((5.0, float('nan'), 0.0, 0.0), 'must be finite'),
+        ((float('inf'), 0.0, 0.0, 0.0), 'must be finite'),
+    ]
+    for args, phrase in cases:
+        with pytest.raises(ValueError, match=phrase):
+            estimator.add_correction(*args)
+        assert estimator.pose() == good  # the correction in use holds
+    # older than the odometry history (kept from 4.0 s), newer than the one in use: taken
+    assert estimator.add_correction(1.0, 0.0, 1.0, 0.0) == (0.0, 1.0, 0.0)
+    assert _close(estimator.pose()[:3], (5.0, 1.0, 0.0))
+    # a localization pose older than the correction in use is out of order too
+    estimator.add_correction(4.6, 0.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match='older than the correction in use'):
+        estimator.add_localization(4.5, 0.0, 0.0, 0.0)
+    # a little ahead of the odometry: waits, the correction in use holds until it is due
+    assert estimator.add_correction(5.03, 0.0, 2.0, 0.0) is None
+    assert _close(estimator.pose()[:3], (5.0, 1.0, 0.0))
+    estimator.add_odometry(5.02, 5.02, 0.0, 0.0, frame='odom')
+    assert _close(estimator.pose()[:3], (5.02, 1.0, 0.0))
+    estimator.add_odometry(5.04, 5.04, 0.0, 0.0, frame='odom')
+    assert _close(estimator.pose()[:3], (5.04, 2.0, 0.0)) and estimator.correction_stamp == 5.03
+    # a stream dated ahead (AMCL's transform_tolerance): each applies when the odometry is due
+    for k in range(1, 4):
+        assert estimator.add_correction(5.04 + 0.01 * k, 0.0, 2.0 + k, 0.0) is None
+    for k, y in ((1, 3.0), (2, 4.0), (3, 5.0)):
+        estimator.add_odometry(5.04 + 0.01 * k, 5.0, 0.0, 0.0, frame='odom')
+        assert _close(estimator.pose()[:3], (5.0, y, 0.0))
+    # a waiting correction is applied even after a pause longer than the history
+    assert estimator.add_correction(5.1, 0.0, 3.0, 0.0) is None
+    assert estimator.add_odometry(8.0, 8.0, 0.0, 0.0, frame='odom') is None
+    assert _close(estimator.pose()[:3], (8.0, 3.0, 0.0))
+
+
+def test_a_correction_waits_names_itself_and_the_caller_names_the_sources():
+    """why_not: the waiting correction, and the caller's words for a missing source."""
+    estimator = PoseEstimator(PoseParams(tolerance=0.1))
+    estimator.missing_odometry = 'no TF odom -> base_link yet'
+    estimator.missing_correction = 'no TF map -> odom yet'
+    assert estimator.pose() is None and estimator.why_not == 'no TF odom -> base_link yet'
+    estimator.add_odometry(1.0, 0.0, 0.0, 0.0, frame='odom')
+    assert estimator.pose() is None and estimator.why_not == 'no TF map -> odom yet'
+    estimator.add_correction(1.05, 1.0, 0.0, 0.0)
+    assert estimator.pose() is None
+    assert estimator.why_not.startswith('a map -> odom correction at t=1.050 s waits for odometry')
+    estimator.add_odometry(1.05, 0.5, 0.0, 0.0, frame='odom')
+    assert estimator.pose() == (1.5, 0.0, 0.0, 1.05) and estimator.why_not == ''
+    # odometry in map passes through: a correction is refused, as a localization pose
+    passthrough = PoseEstimator()
+    passthrough.add_odometry(1.0, 3.0, 4.0, 0.5, frame='map')
+    with pytest.raises(ValueError, match='no correction is needed'):
+        passthrough.add_correction(1.0, 0.0, 0.0, 0.0)
+    assert passthrough.pose() == (3.0, 4.0, 0.5, 1.0)

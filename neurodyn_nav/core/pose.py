@@ -5,8 +5,10 @@ Odometry comes in frame ``odom`` (continuous, drifting); a localizer (AMCL's ``a
 gives the pose in ``map`` now and then, stamped in the past. The map-frame pose is
 ``T_map_odom * T_odom_base``: the correction ``T_map_odom = L * inverse(O(t_L))`` is computed when
 a localization pose ``L`` arrives, from the odometry pose ``O`` *at the localization's stamp*
-``t_L``, interpolated in a short history of odometry poses kept by stamp. Odometry already in
-``map`` needs no correction and passes through.
+``t_L``, interpolated in a short history of odometry poses kept by stamp. A localizer that
+publishes the correction itself (TF's ``map -> odom``) gives ``T_map_odom`` directly
+(:meth:`PoseEstimator.add_correction`). Odometry already in ``map`` needs no correction and
+passes through.
 
 Poses are ``(x, y, yaw)`` tuples in SE(2) [m, m, rad], yaw wrapped to ``[-pi, pi)``
 (:func:`neurodyn_nav.core.robot.wrap_angle`). Time is the caller's: stamps are float seconds of
@@ -20,9 +22,17 @@ Decisions:
 - A localization stamped after the newest odometry, by at most ``tolerance``, *waits*: it is
   applied when an odometry pose at or past its stamp arrives, interpolated then (exact, no
   extrapolation of the motion); until then the previous correction holds. Further ahead is
-  refused: the odometry has stopped or the clocks disagree.
+  refused: the odometry has stopped or the clocks disagree. Several may wait (a stream of them
+  dated ahead, as AMCL dates its ``map -> odom`` by its ``transform_tolerance``): each is
+  applied in stamp order when the odometry reaches its stamp, as tf2 looks a transform up at
+  its stamp.
 - A localization older than the whole odometry history, or older than the correction in use
   (out of order), is refused; the correction in use holds.
+- A correction given as it is (:meth:`PoseEstimator.add_correction`: a localizer's
+  ``map -> odom`` transform, TF) follows the same ordering rules: older than the correction in
+  use is refused, up to ``tolerance`` ahead of the newest odometry waits for it, further ahead
+  is refused. It needs no odometry at its stamp, so it is taken before any odometry and when it
+  is older than the history.
 - The odometry's frame is the one in use: a message in the other frame (``map`` among ``odom``,
   two publishers) is refused until the frame in use has been silent for ``history``; a stray
   message must not throw the history away.
@@ -155,6 +165,12 @@ class PoseEstimator:
         self._odom = _frame(self.params.odom_frame)
         self._why_not = ''
         self._reset_note = ''
+        #: what :attr:`why_not` says when no odometry has come ('' for the default): the
+        #: caller names its source (a topic, or TF)
+        self.missing_odometry = ''
+        #: what :attr:`why_not` says when the odometry is in ``odom_frame`` and no correction
+        #: has come ('' for the default, which names a localization topic)
+        self.missing_correction = ''
         self.reset()
 
     def reset(self) -> None:
@@ -164,7 +180,14 @@ class PoseEstimator:
         self._frame = None
         self._correction = None
         self._correction_stamp = None
-        self._pending = None
+        #: (stamp, pose, is_correction) that wait for odometry at their stamps, oldest first
+        #: (within ``tolerance`` ahead of the newest odometry, so a few)
+        self._pending = []
+
+    @property
+    def newest_stamp(self) -> Optional[float]:
+        """Return the stamp [s] of the newest odometry, or None (none yet)."""
+        return self._stamps[-1] if self._stamps else None
 
     @property
     def correction(self) -> Optional[Pose2]:
@@ -173,7 +196,7 @@ class PoseEstimator:
 
     @property
     def correction_stamp(self) -> Optional[float]:
-        """Return the stamp [s] of the localization the correction came from, or None."""
+        """Return the stamp [s] of the localization or correction in use, or None."""
         return self._correction_stamp
 
     @property
@@ -228,11 +251,13 @@ class PoseEstimator:
             self._stamps.append(stamp)
             self._poses.append(pose)
         self._trim()
-        if self._pending is not None and stamp >= self._pending[0]:
-            pending, self._pending = self._pending, None
-            if pending[0] < self._stamps[0]:  # the odometry paused for longer than history
-                return (f'localization pose at t={pending[0]:.3f} s waited for odometry that '
-                        f'came {stamp - pending[0]:.3f} s later, beyond the history: dropped')
+        while self._pending and stamp >= self._pending[0][0]:
+            pending = self._pending.pop(0)
+            if not pending[2] and pending[0] < self._stamps[0]:
+                # the odometry paused for longer than history (a correction needs no odometry)
+                report = (f'localization pose at t={pending[0]:.3f} s waited for odometry that '
+                          f'came {stamp - pending[0]:.3f} s later, beyond the history: dropped')
+                continue
             self._apply(*pending)
         return report
 
@@ -287,15 +312,56 @@ class PoseEstimator:
                              'odometry has stopped or the clocks disagree; dropped')
         pose = (x, y, wrap_angle(yaw))
         if stamp > newest:
-            if self._pending is None or stamp >= self._pending[0]:
-                self._pending = (stamp, pose)
+            self._wait(stamp, pose, False)
             return None
-        return self._apply(stamp, pose)
+        return self._apply(stamp, pose, False)
 
-    def _apply(self, stamp, pose):
-        """Set the correction from localization ``pose`` at ``stamp`` (inside the history)."""
-        odom = self.odometry_at(stamp)
-        self._correction = compose(pose, inverse(odom))
+    def add_correction(self, stamp: float, x: float, y: float, yaw: float) -> Optional[Pose2]:
+        """
+        Add the correction ``T_map_odom`` itself at ``stamp`` (a localizer's map -> odom, TF).
+
+        The ordering rules of :meth:`add_localization`: older than the correction in use is
+        refused (out of order); up to ``tolerance`` ahead of the newest odometry waits for
+        odometry at its stamp; further ahead is refused. Unlike a localization pose it needs no
+        odometry at its stamp: before any odometry, or older than the history, it is taken.
+
+        :returns: the correction now in use, or None when it waits for odometry.
+        :raises ValueError: non-finite, odometry in the map frame, out of order, or too far
+            ahead of the odometry.
+        """
+        stamp, x, y, yaw = _finite((stamp, x, y, yaw), 'correction stamp and pose')
+        where = f'{self._map} -> {self._odom} correction at t={stamp:.3f} s'
+        if self._stamps and self.passthrough:
+            raise ValueError(f'{where}: the odometry is already in {self._map!r}, so no '
+                             f'correction is needed (passed through); the robot has two '
+                             f'parents, {self._map!r} and {self._odom!r}?')
+        if self._correction_stamp is not None and stamp < self._correction_stamp:
+            raise ValueError(f'{where} is older than the correction in use (from '
+                             f't={self._correction_stamp:.3f} s): dropped, out of order')
+        pose = (x, y, wrap_angle(yaw))
+        if self._stamps:
+            newest = self._stamps[-1]
+            if stamp > newest + self.params.tolerance:
+                raise ValueError(f'{where} is {stamp - newest:.3f} s newer than the newest '
+                                 f'odometry (t={newest:.3f} s, tolerance '
+                                 f'{self.params.tolerance} s): the odometry has stopped, the '
+                                 'clocks disagree or the transform is dated ahead; dropped')
+            if stamp > newest:
+                self._wait(stamp, pose, True)
+                return None
+        return self._apply(stamp, pose, True)
+
+    def _wait(self, stamp, pose, is_correction):
+        """Keep a localization or correction until odometry at its stamp comes (in order)."""
+        i = bisect.bisect_right([p[0] for p in self._pending], stamp)
+        self._pending.insert(i, (stamp, pose, is_correction))
+
+    def _apply(self, stamp, pose, is_correction):
+        """Set the correction: ``pose`` itself, or from a localization pose at ``stamp``."""
+        if is_correction:
+            self._correction = pose
+        else:  # a localization pose, inside the history
+            self._correction = compose(pose, inverse(self.odometry_at(stamp)))
         self._correction_stamp = stamp
         self._reset_note = ''
         return self._correction
@@ -322,18 +388,22 @@ class PoseEstimator:
     def _reason(self, now):
         """Return why there is no map-frame pose now ('' when there is one)."""
         if not self._stamps:
-            reason = (f'no odometry has come yet (expected in frame {self._odom!r}, or '
-                      f'{self._map!r} to pass through)')
+            reason = self.missing_odometry or (
+                f'no odometry has come yet (expected in frame {self._odom!r}, or {self._map!r} '
+                'to pass through)')
             return f'{self._reset_note}; {reason}' if self._reset_note else reason
         if self.passthrough:
             return ''
         if self._correction is None:
-            reason = (f'odometry is in frame {self._odom!r} and no localization pose has come '
-                      f'yet: set pose_topic (e.g. amcl_pose) or publish odometry in '
-                      f'{self._map!r}')
-            if self._pending is not None:
-                reason = (f'a localization pose at t={self._pending[0]:.3f} s waits for odometry '
-                          f'at its stamp (newest odometry t={self._stamps[-1]:.3f} s)')
+            reason = self.missing_correction or (
+                f'odometry is in frame {self._odom!r} and no localization pose has come yet: '
+                f'set pose_topic (e.g. amcl_pose) or publish odometry in {self._map!r}')
+            if self._pending:
+                stamp, _, is_correction = self._pending[0]
+                what = (f'a {self._map} -> {self._odom} correction' if is_correction else
+                        'a localization pose')
+                reason = (f'{what} at t={stamp:.3f} s waits for odometry at its '
+                          f'stamp (newest odometry t={self._stamps[-1]:.3f} s)')
             return f'{self._reset_note}; {reason}' if self._reset_note else reason
         age_limit = self.params.max_correction_age
         if age_limit > 0.0:

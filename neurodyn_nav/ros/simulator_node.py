@@ -16,6 +16,12 @@ simulator holds (map and obstacle layer) and publishes sensor_msgs/LaserScan on 
 ``footprint`` (Nav2's string): the collision test covers the car's rectangle
 (:class:`neurodyn_nav.core.footprint.Footprint`), not only its reference point.
 
+``publish_tf``: ``/tf`` (tf2_msgs/TFMessage, :mod:`neurodyn_nav.ros.tf`) with every odometry
+message, at its stamp: ``odom_frame -> child_frame_id`` (the odometry pose) and
+``map_frame -> odom_frame`` (the true map pose * inverse(odometry pose): the correction a perfect
+localizer gives), so the tree is always ``map -> odom -> base_link`` (REP 105). With odometry in
+``map`` (``frame_id: map``) the odom frame is the map frame: ``map -> odom`` is the identity.
+
 Twist to the car's inputs (the core's conversion, :mod:`neurodyn_nav.core.robot`):
 ``u1 = linear.x``; the commanded steering angle is ``phi_c = atan(l angular.z / linear.x)``
 (:func:`steering_from_twist`: held while ``|linear.x|`` is below 1 mm/s, where it is undefined),
@@ -49,7 +55,7 @@ from neurodyn_nav.core.robot import (
 )
 from neurodyn_nav.core.sensing import ScanParams, simulate_scan
 from neurodyn_nav.core.world import MapError, OccupancyMap, occupied_cells, World
-from neurodyn_nav.ros import convert
+from neurodyn_nav.ros import convert, tf
 from neurodyn_nav.ros.clock import NodeTime, steady_clock
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
 from neurodyn_nav.ros.lifecycle import ManagedNode
@@ -92,9 +98,18 @@ class SimulatorNode(ManagedNode):
             on_change=lambda v: setattr(self, '_cmd_timeout', v))
         self._map_frame = params.declare('map_frame', 'map', 'frame of map, obstacles, '
                                          'initialpose and the localization pose (REP 105)')
-        self._frame = params.declare('frame_id', 'map', 'frame of the odometry pose: map (no '
-                                     'drift, the default) or odom (offset and drift below)')
+        self._frame = params.declare('frame_id', 'map', 'frame of the odometry pose: map_frame '
+                                     '(no drift, the default) or odom_frame (offset and drift '
+                                     'below)')
         self._child = params.declare('child_frame_id', 'base_link', 'frame of the robot')
+        self._odom_frame = params.declare(
+            'odom_frame', 'odom', 'the odom frame (REP 105): frame_id is map_frame or this; '
+            'TF goes map_frame -> odom_frame -> child_frame_id (map -> odom the identity when '
+            'frame_id is map_frame)')
+        publish_tf = params.declare(
+            'publish_tf', True, 'publish /tf (tf2_msgs/TFMessage) with every odometry message, '
+            'at its stamp: odom_frame -> child_frame_id (the odometry pose) and map_frame -> '
+            'odom_frame (true pose * inverse(odometry pose), as a localizer corrects it)')
         offset = tuple(params.declare(f'odom_offset_{axis}', 0.0, f'{what} of the odom frame in '
                                       f'map at the start [{unit}]', low=-BIG, high=BIG)
                        for axis, what, unit in (('x', 'x', 'm'), ('y', 'y', 'm'),
@@ -141,7 +156,8 @@ class SimulatorNode(ManagedNode):
         except ValueError as error:
             raise ParameterError(str(error)) from None
         self._offset = offset  # T_map_odom at the start and at each placement
-        self._in_map = self._frame.lstrip('/') == self._map_frame.lstrip('/')
+        self._in_map = tf.frame(self._frame) == tf.frame(self._map_frame)
+        self._check_frames()
         self._odom_pose = None  # the odometry pose in frame_id (None: placed, not yet moved)
         self._localization_period = 1.0 / localization_rate if localization_rate else None
         self._last_localization = -math.inf
@@ -164,6 +180,12 @@ class SimulatorNode(ManagedNode):
         self._clock_pub = self.publisher(Clock, '/clock', CLOCK_QOS) \
             if self._publish_clock else None
         self._odom_pub = self.publisher(Odometry, 'odom', RELIABLE)
+        self._tf_pub = None
+        if publish_tf and not tf.AVAILABLE:
+            self.get_logger().warning('publish_tf: tf2_msgs is not installed, so no /tf (make '
+                                      'build builds it from interfaces/)')
+        elif publish_tf:
+            self._tf_pub = self.publisher(tf.TFMessage, '/tf', tf.TF_QOS)
         self._collision_pub = self.publisher(Bool, 'collision', LATCHED)
         self._scan_pub = self.publisher(LaserScan, 'scan', SENSOR) if self._publish_scan \
             else None
@@ -182,6 +204,19 @@ class SimulatorNode(ManagedNode):
         clock = f', publishing /clock at {factor:g} x real time' if self._publish_clock else ''
         self.get_logger().info(f'simulator: {rate:g} Hz, robot at ({start[0]:g}, {start[1]:g}, '
                                f'{start[2]:g}){clock}')
+
+    def _check_frames(self) -> None:
+        """Raise ParameterError unless map, odom and robot frames make one REP 105 tree."""
+        map_frame, odom, child = (tf.frame(f) for f in (self._map_frame, self._odom_frame,
+                                                        self._child))
+        names = {'map_frame': map_frame, 'odom_frame': odom, 'child_frame_id': child}
+        if len(set(names.values())) < 3 or not all(names.values()):
+            raise ParameterError(f'map_frame, odom_frame and child_frame_id must be three '
+                                 f'different frames (map -> odom -> base_link), got {names}')
+        if not self._in_map and tf.frame(self._frame) != odom:
+            raise ParameterError(f'frame_id {self._frame!r} is neither map_frame {map_frame!r} '
+                                 f'(odometry is the truth) nor odom_frame {odom!r} (odometry '
+                                 'drifts): set odom_frame to it')
 
     def activate(self) -> None:
         """Publish the collision flag; the car is integrated from now on."""
@@ -309,6 +344,8 @@ class SimulatorNode(ManagedNode):
         self._odom_pub.publish(convert.odom_to_msg(
             x, y, yaw, u1, u1 * math.tan(s.phi) / self._car.wheelbase,
             frame_id=self._frame, child_frame_id=self._child, stamp=stamp))
+        if self._tf_pub is not None:
+            self._publish_tf((x, y, yaw), stamp)
         if self._scan_pub is not None and self._world is not None and \
                 not 0.0 <= now - self._last_scan < 1.0 / self._scan.rate - 1e-9:
             self._last_scan = now
@@ -360,6 +397,15 @@ class SimulatorNode(ManagedNode):
             u2 = steering_rate_towards(self._phi_command, self._state.phi, rest, self._car)
             self._state = step(self._state, 0.0, u2, rest, self._car)
         return u1 if self._cmd is not None else 0.0
+
+    def _publish_tf(self, odom, stamp) -> None:
+        """Publish map -> odom (the correction) and odom -> base (the odometry) at ``stamp``."""
+        s = self._state
+        correction = tf.IDENTITY if self._in_map else compose((s.x, s.y, s.yaw), inverse(odom))
+        self._tf_pub.publish(tf.tf_message(
+            tf.transform_to_msg(correction, parent=self._map_frame, child=self._odom_frame,
+                                stamp=stamp),
+            tf.transform_to_msg(odom, parent=self._odom_frame, child=self._child, stamp=stamp)))
 
     def _publish_laser(self, stamp) -> None:
         """Publish the scan a lidar at the robot's reference point reads of the true world."""
