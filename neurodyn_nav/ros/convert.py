@@ -68,7 +68,7 @@ def check_frame(header, frame_id: str, what: str) -> None:
     frame = header.frame_id.lstrip('/')
     if frame and frame != frame_id.lstrip('/'):
         raise ValueError(f"{what} is in frame '{header.frame_id}', expected '{frame_id}' "
-                         '(there is no tf here: publish in that frame)')
+                         '(no transform is looked up: publish in that frame)')
 
 
 def geometry_from_info(info) -> GridGeometry:

@@ -183,9 +183,8 @@ class PlannerNode(ManagedNode):
         scan_topic = params.declare(
             'scan_topic', 'scan', 'sensor_msgs/LaserScan whose hits mark obstacles and whose '
             "rays clear them (Nav2's obstacle layer; '' for none)")
-        self._base_frame = params.declare(
-            'base_frame', 'base_link', "the robot's frame: the scan's frame (the sensor at the "
-            'reference point; there is no tf here)')
+        self._base_frame = self._pose.base_frame  # the scan's frame too (the lidar at the
+        # reference point: no transform is looked up)
         try:
             self._layer_params = ObstacleLayerParams(**declare_dataclass(
                 params, ObstacleLayerParams, LAYER_DESCRIPTIONS)).validate()
@@ -354,7 +353,7 @@ class PlannerNode(ManagedNode):
         frame = msg.header.frame_id.lstrip('/')
         if frame and frame != self._base_frame.lstrip('/'):
             self._problem = (f"scan: in frame '{frame}', expected '{self._base_frame}' (the "
-                             'sensor at the reference point: there is no tf here)')
+                             'sensor at the reference point: no transform is looked up)')
             log.error(f'ignoring {self._problem}', throttle_duration_sec=5.0)
             return
         stamp = self._time.of(msg.header, 'scan')
