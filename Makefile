@@ -79,7 +79,8 @@ figures: build
 # NEURODYN_NAV_LONG=1 lets test/conftest.py collect the tests marked `long`.
 faults: build
 	$(ACTIVATE) && NEURODYN_NAV_LONG=1 python -m pytest -v -p no:cacheprovider -m long \
-	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_sim_time.py \
+	  test/test_faults.py test/test_load.py test/test_ros_layers.py test/test_ros_obstacle_server.py \
+	  test/test_ros_sim_time.py \
 	  test/test_bag_kill_long.py test/test_ros_latency.py test/test_reproduce.py
 
 # The soak, then one recording of the running system for RECORD_MINUTES (file size per minute,

@@ -44,6 +44,7 @@ setup(
             'scenario = neurodyn_nav.ros.scenario_node:main',
             'manager = neurodyn_nav.ros.manager:main',
             'obstacles = neurodyn_nav.ros.obstacles:main',
+            'obstacle_server = neurodyn_nav.ros.obstacle_server:main',
             'navigate = neurodyn_nav.ros.navigate:main',
             'record = neurodyn_nav.bag.record:main',
             'replay = neurodyn_nav.bag.replay:main',

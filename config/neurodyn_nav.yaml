@@ -208,3 +208,9 @@ lifecycle_manager:
     autostart: true           # bring them up at start
     heartbeat_period: 0.25    # [s] each node is asked for its state this often
     bond_timeout: 2.0         # [s] a node that has not answered within this is down
+
+obstacle_server:
+  ros__parameters:
+    # the dynamic layer's long-lived owner (as map_server owns the map); `obstacles` is its client
+    map_file: ''              # a map_server YAML: served on map too ('': the map topic's grid)
+    frame_id: map

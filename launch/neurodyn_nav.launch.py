@@ -1,5 +1,5 @@
 """
-Launch neurodyn_nav for ROS 2 Jazzy: simulator, controller, planner, lifecycle manager, driver.
+Launch neurodyn_nav for ROS 2 Jazzy: simulator, controller, planner, manager, obstacles, driver.
 
 ``ros2 launch neurodyn_nav neurodyn_nav.launch.py [scenario:=FILE.yaml] [rviz:=true]``
 
@@ -24,7 +24,7 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    """Return the launch description of the five nodes (and RViz, optional)."""
+    """Return the launch description of the six nodes (and RViz, optional)."""
     share = get_package_share_directory('neurodyn_nav')
     params = os.path.join(share, 'config', 'neurodyn_nav.yaml')
     rviz_config = os.path.join(share, 'config', 'neurodyn_nav.rviz')
@@ -43,6 +43,9 @@ def generate_launch_description():
              parameters=[params, managed], output='screen'),
         Node(package='neurodyn_nav', executable='planner', name='neural_field_planner',
              parameters=[params, managed], output='screen'),
+        # the dynamic layer's long-lived owner: `obstacles add ...` is its client
+        Node(package='neurodyn_nav', executable='obstacle_server', name='obstacle_server',
+             parameters=[params], output='screen'),
         Node(package='neurodyn_nav', executable='manager', name='lifecycle_manager',
              parameters=[params, {'autostart': True, 'node_names': names}], output='screen'),
         Node(package='neurodyn_nav', executable='scenario', name='scenario_driver',

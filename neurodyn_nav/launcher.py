@@ -34,6 +34,7 @@ _MODULES = {
     'scenario': 'neurodyn_nav.ros.scenario_node',
     'manager': 'neurodyn_nav.ros.manager',
     'obstacles': 'neurodyn_nav.ros.obstacles',
+    'obstacle_server': 'neurodyn_nav.ros.obstacle_server',
     'navigate': 'neurodyn_nav.ros.navigate',
     'record': 'neurodyn_nav.bag.record',
     'replay': 'neurodyn_nav.bag.replay',

@@ -102,7 +102,7 @@ def _node_only():
             'tracking_controller': {f.name for f in fields(TrackingParams)}
             | {f.name for f in fields(CarParams)},
             'robot_simulator': {f.name for f in fields(CarParams)},
-            'scenario_driver': set(), 'lifecycle_manager': set()}
+            'scenario_driver': set(), 'lifecycle_manager': set(), 'obstacle_server': set()}
     spec = yaml.safe_load(share_path(PACKAGED).read_text()) or {}
     out = {}
     for node, names in core.items():

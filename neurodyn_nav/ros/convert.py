@@ -139,6 +139,17 @@ def layer_digest(data, geometry: GridGeometry) -> str:
     return f'{zlib.crc32(np.packbits(occupied).tobytes(), zlib.crc32(grid)):08x}'
 
 
+#: The layer each node holds, reported by the node (diagnostic_msgs/KeyValue: key its fully
+#: qualified name, value :func:`layer_digest`; transient-local): the ``obstacles`` helper checks
+#: it after a change (docs/ros.md, "Every node has every layer").
+HELD_TOPIC = 'obstacles_held'
+
+
+def held_msg(node, data, geometry: GridGeometry) -> KeyValue:
+    """Return the report that ``node`` holds the layer ``data`` on ``geometry``."""
+    return KeyValue(key=node.get_fully_qualified_name(), value=layer_digest(data, geometry))
+
+
 def activity_to_msg(log_activity, geometry: GridGeometry, *, frame_id: str,
                     stamp) -> OccupancyGrid:
     """

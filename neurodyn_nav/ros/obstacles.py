@@ -7,29 +7,36 @@
     ros2 run neurodyn_nav obstacles remove X0 Y0 X1 Y1 [...]
     ros2 run neurodyn_nav obstacles clear
     ros2 run neurodyn_nav obstacles clear --map config/maps/open_50x30.yaml --hold inf
+    ros2 run neurodyn_nav obstacle_server --ros-args -p map_file:=config/maps/open_50x30.yaml
 
 A box is ``[x0, y0, x1, y1]`` in metres (map frame); it covers every cell that contains a point
-of it. The helper takes the present layer (the newest ``obstacles`` message, else an empty layer
-on the ``map``'s grid), changes it and publishes the whole layer on ``obstacles``
-(transient-local, stamped now, so the nodes take it as the newest), waits until every
-subscriber has it and exits; ``--hold S`` keeps it published S more seconds (``inf``: until
-Ctrl-C) for subscribers that start later. ``remove`` changes the dynamic layer only: cells of the
-static map stay obstacles. ``--map FILE.yaml`` (a map_server map) also publishes that map on
-``map`` (transient-local) and stays its publisher while it holds: the map server of a by-hand
-session on a machine without nav2_map_server (docs/ros.md).
+of it. ``remove`` changes the dynamic layer only: cells of the static map stay obstacles.
 
-Before it publishes, the helper waits until every subscriber of ``obstacles`` that the graph
-shows is matched (and at least ``--subscribers N``); after, until every one has acknowledged
-the layer. A layer that is not acknowledged within ``--ack-timeout`` is reported with exit
-code 3, as is a missing subscriber. The printed ``layer`` fingerprint is the one the planner and
-the simulator log when they take it.
+With an obstacle server running (``ros2 run neurodyn_nav obstacle_server``, the layer's
+long-lived owner: :mod:`neurodyn_nav.ros.obstacle_server`), the helper is its client: it sends
+the change, the server applies it to the layer it holds (changes accumulate) and publishes it,
+and the helper exits 0 only once every node that reports the layer it holds (the planner and the
+simulator, on ``obstacles_held``) holds the new one; else exit 3 with what each holds
+(``--ack-timeout``). The check is made by the nodes, not by DDS acknowledgements.
+
+With no server within ``--server-wait`` (or with ``--no-server`` or ``--map``), the helper
+publishes the layer itself, as before the server: it takes the present layer (the newest
+``obstacles`` message, else an empty layer on the ``map``'s grid), changes it and publishes the
+whole layer on ``obstacles`` (transient-local, stamped now), waits until every subscriber has
+acknowledged it and exits; ``--hold S`` keeps it published S more seconds (``inf``: until
+Ctrl-C) for subscribers that start later. A subscriber that matches after the helper has gone
+never gets that layer: the server is the way (docs/ros.md, "Every node has every layer").
+``--map FILE.yaml`` (a map_server map) also publishes that map on ``map`` (transient-local)
+while it holds. The printed ``layer`` fingerprint is the one the nodes log and report.
 """
 
 import argparse
 import math
 import sys
 
+from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import OccupancyGrid
+from nav_msgs.srv import LoadMap
 from neurodyn_nav.core.world import (FREE, GridGeometry, load_map, MapError, OccupancyMap,
                                      OCCUPIED, occupied_cells, resample, World)
 from neurodyn_nav.ros import convert, spin
@@ -38,9 +45,17 @@ from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 
 SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer goes out
+#: The obstacle server's service (ros/obstacle_server.py).
+SERVER_SERVICE = 'update_obstacles'
+#: [s] the nodes that take the layer on the graph this long, and no server: there is none
+SERVER_ABSENT = 1.0
+#: The nodes' reports of the layer they hold: every publisher's last (transient-local).
+HELD_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ObstacleLayer:
@@ -79,6 +94,52 @@ class ObstacleLayer:
         return convert.grid_to_msg(self.data(), self.geometry, frame_id=frame_id, stamp=stamp)
 
 
+ACTIONS = ('add', 'remove', 'clear')
+
+
+def change_text(action: str, boxes) -> str:
+    """Return a change as the obstacle server takes it: ``add X0 Y0 X1 Y1 ...`` or ``clear``."""
+    return ' '.join([action] + [repr(float(v)) for box in boxes for v in box])
+
+
+def parse_change(text: str):
+    """
+    Return ``(action, boxes)`` of a change text (:func:`change_text`).
+
+    :raises ValueError: naming what is wrong (an unknown action, boxes not of four finite
+        numbers, boxes given to ``clear``).
+    """
+    words = str(text).split()
+    if not words or words[0] not in ACTIONS:
+        raise ValueError(f'a change is one of {", ".join(ACTIONS)} and its boxes, got {text!r}')
+    action, values = words[0], words[1:]
+    if action == 'clear':
+        if values:
+            raise ValueError('clear takes no boxes')
+        return action, []
+    if not values or len(values) % 4:
+        raise ValueError(f'give boxes as X0 Y0 X1 Y1 (four numbers per box), got {text!r}')
+    try:
+        numbers = [float(v) for v in values]
+    except ValueError:
+        raise ValueError(f'box coordinates must be numbers, got {" ".join(values)}') from None
+    if not all(math.isfinite(v) for v in numbers):
+        raise ValueError('box coordinates must be finite')
+    return action, [numbers[i:i + 4] for i in range(0, len(numbers), 4)]
+
+
+def apply_change(layer: 'ObstacleLayer', action: str, boxes) -> list:
+    """Apply a change to ``layer``; return warnings (a box outside the grid)."""
+    warnings = []
+    if action == 'clear':
+        layer.clear()
+    for box in boxes:
+        cells = layer.add(box) if action == 'add' else layer.remove(box)
+        if cells == 0:
+            warnings.append(f'box {box} lies outside the grid: nothing to {action}')
+    return warnings
+
+
 class ObstaclesHelper(Node):
     """Listen for the present layer and the map, then publish the changed layer once."""
 
@@ -90,6 +151,11 @@ class ObstaclesHelper(Node):
         self.publisher = self.create_publisher(OccupancyGrid, 'obstacles', LATCHED)
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
+        self.held = {}  # node -> the layer digest it reports holding
+        self.create_subscription(KeyValue, convert.HELD_TOPIC, self._on_held, HELD_QOS)
+
+    def _on_held(self, msg: KeyValue) -> None:
+        self.held[msg.key] = msg.value
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
@@ -113,18 +179,6 @@ class ObstaclesHelper(Node):
         return max(0, self.count_publishers(self.publisher.topic_name) - 1)
 
 
-def _boxes(values, parser) -> list:
-    if not values or len(values) % 4:
-        parser.error('give boxes as X0 Y0 X1 Y1 (four numbers per box)')
-    try:
-        numbers = [float(v) for v in values]
-    except ValueError:
-        parser.error(f'box coordinates must be numbers, got {" ".join(values)}')
-    if not all(math.isfinite(v) for v in numbers):
-        parser.error('box coordinates must be finite')
-    return [numbers[i:i + 4] for i in range(0, len(numbers), 4)]
-
-
 def _parse(argv):
     parser = argparse.ArgumentParser(
         prog='obstacles', description='Add or remove boxes [m] in the dynamic obstacle layer.')
@@ -145,17 +199,21 @@ def _parse(argv):
     parser.add_argument('--hold', type=float, default=0.0, metavar='S',
                         help='keep publishing S seconds after every subscriber has the layer '
                              '(inf: until Ctrl-C; default: %(default)s)')
+    parser.add_argument('--server-wait', type=float, default=3.0, metavar='S',
+                        help='wait up to S seconds for the obstacle server to show on the graph '
+                             '(then publish the layer myself; default: %(default)s)')
+    parser.add_argument('--no-server', action='store_true',
+                        help='publish the layer myself even if an obstacle server runs')
     parser.add_argument('--frame-id', default='map', help='frame of the layer')
     parser.add_argument('--map', metavar='FILE.yaml', default=None,
                         help='also publish this map_server map on map (and use its grid), '
                              'e.g. with clear --hold inf as the map server of a session')
     options = parser.parse_args(argv)
-    if options.action == 'clear':
-        if options.coordinates:
-            parser.error('clear takes no boxes')
-        options.boxes = []
-    else:
-        options.boxes = _boxes(options.coordinates, parser)
+    try:
+        options.action, options.boxes = parse_change(
+            ' '.join([options.action] + list(options.coordinates)))
+    except ValueError as error:
+        parser.error(str(error))
     return options
 
 
@@ -186,8 +244,108 @@ def _settle_subscribers(node: ObstaclesHelper, options) -> int:
     return max(0, node.publisher.get_subscription_count() - 1)
 
 
+def _reporters(node) -> set:
+    """Return the nodes that report the layer they hold (the planner, the simulator)."""
+    infos = node.get_publishers_info_by_topic(node.resolve_topic_name(convert.HELD_TOPIC))
+    return {f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos}
+
+
+def _wait_held(node, digest: str, options):
+    """
+    Wait until every reporting node holds ``digest``, the set of them steady for ``SETTLE``.
+
+    Returns ``(ok, {node: digest held or None})``.
+    """
+    clock = NodeTime(node)
+    state = {'seen': None, 'since': clock.now()}
+
+    def done() -> bool:
+        reporters = _reporters(node)
+        if reporters != state['seen']:
+            state['seen'], state['since'] = reporters, clock.now()
+        return len(reporters) >= options.subscribers and all(
+            node.held.get(name) == digest for name in reporters) and \
+            clock.now() - state['since'] >= SETTLE
+
+    ok = spin.spin_until_stopped(node, until=done, timeout=options.ack_timeout)
+    return ok, {name: node.held.get(name) for name in sorted(_reporters(node))}
+
+
+def _via_server(node: ObstaclesHelper, options):
+    """Send the change to the obstacle server; return the exit code, or None with no server."""
+    client = node.create_client(LoadMap, SERVER_SERVICE)
+    service = node.resolve_service_name(SERVER_SERVICE)
+    clock = NodeTime(node)
+    began = clock.now()
+
+    def on_graph() -> bool:  # a server (the graph lists our own client's service too)
+        return node.count_services(service) > 0
+
+    peers = {'since': None}
+
+    def decided() -> bool:
+        # ready; or listed by the graph (then it becomes ready); or no server on the graph
+        # after --server-wait, or SERVER_ABSENT after the graph has shown the nodes that take
+        # the layer (discovery shows a node's services with its topics)
+        if client.service_is_ready() or on_graph():
+            return True
+        now = clock.now()
+        if peers['since'] is None and node.count_subscribers(node.publisher.topic_name) > 1:
+            peers['since'] = now
+        return now - began >= options.server_wait or \
+            peers['since'] is not None and now - peers['since'] >= SERVER_ABSENT
+    spin.spin_until_stopped(node, until=decided, timeout=options.wait)
+    if not client.service_is_ready():
+        if not on_graph():
+            return None
+        spin.spin_until_stopped(node, until=client.service_is_ready, timeout=options.wait)
+        if not client.service_is_ready():
+            print(f'obstacles: error: the obstacle server ({service}) is on the graph but its '
+                  f'service did not become ready within {options.wait:g} s', file=sys.stderr)
+            return 3
+    future = client.call_async(LoadMap.Request(map_url=change_text(options.action,
+                                                                   options.boxes)))
+    spin.spin_until_stopped(node, until=future.done, timeout=options.wait)
+    if spin.stop_requested:
+        return 0
+    if not future.done():
+        print(f'obstacles: error: the obstacle server did not answer within {options.wait:g} s',
+              file=sys.stderr)
+        return 3
+    response = future.result()
+    if response.result != LoadMap.Response.RESULT_SUCCESS:
+        why = {LoadMap.Response.RESULT_MAP_DOES_NOT_EXIST: 'it has no map yet'}.get(
+            response.result, f'result {response.result} (see its log)')
+        print(f'obstacles: error: the obstacle server refused the change: {why}',
+              file=sys.stderr)
+        return 3
+    data, geometry = convert.grid_from_msg(response.map)
+    digest = convert.layer_digest(data, geometry)
+    occupied = int(occupied_cells(data).sum())
+    ok, held = _wait_held(node, digest, options)
+    nodes = ', '.join(name.lstrip('/') for name in held) or 'no node yet'
+    print(f'obstacles: {options.action}: the obstacle server holds {occupied} occupied cells of '
+          f'{geometry.nx} x {geometry.ny}, layer {digest}; ', end='')
+    if ok:
+        print(f'held by {nodes}', flush=True)
+        return 0
+    missing = ', '.join(f'{name.lstrip("/")} holds {value or "no layer"}'
+                        for name, value in held.items() if value != digest)
+    print('NOT held by every node', flush=True)
+    print(f'obstacles: error: within {options.ack_timeout:g} s: {missing or "too few nodes"} '
+          f'(--subscribers {options.subscribers})', file=sys.stderr, flush=True)
+    return 3
+
+
 def _run(node: ObstaclesHelper, options) -> int:
     log = node.get_logger()
+    if options.map is None and not options.no_server:
+        code = _via_server(node, options)
+        if code is not None:
+            return code
+        print(f'obstacles: no obstacle server ({SERVER_SERVICE}) within {options.server_wait:g} '
+              's: publishing the layer myself, which lives only as long as this helper '
+              '(--hold; `ros2 run neurodyn_nav obstacle_server` owns it for good)', flush=True)
     if options.map is not None:
         try:
             occupancy = load_map(options.map)
@@ -224,12 +382,8 @@ def _run(node: ObstaclesHelper, options) -> int:
         return 1
     layer = ObstacleLayer(geometry, data)
     before = layer.occupied
-    if options.action == 'clear':
-        layer.clear()
-    for box in options.boxes:
-        cells = layer.add(box) if options.action == 'add' else layer.remove(box)
-        if cells == 0:
-            log.warning(f'box {box} lies outside the grid: nothing to {options.action}')
+    for warning in apply_change(layer, options.action, options.boxes):
+        log.warning(warning)
     expected = _settle_subscribers(node, options)
     if spin.stop_requested:
         print('obstacles: stopped before the layer was published', file=sys.stderr)

@@ -256,7 +256,7 @@ LAYER_DESCRIPTIONS = {
 #: Executable of each node, and the node's name (its section in the parameter file).
 NODES = {'planner': 'neural_field_planner', 'controller': 'tracking_controller',
          'simulator': 'robot_simulator', 'scenario': 'scenario_driver',
-         'manager': 'lifecycle_manager'}
+         'manager': 'lifecycle_manager', 'obstacle_server': 'obstacle_server'}
 
 #: Parameters multiplied by the speed factor (rates) and divided by it (timeouts), per node.
 _FASTER = {

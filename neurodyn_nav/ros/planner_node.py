@@ -19,7 +19,7 @@ import collections
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from neurodyn_nav.core import loop
@@ -167,6 +167,8 @@ class PlannerNode(ManagedNode):
         self._activity_pub = self.publisher(OccupancyGrid, 'activity', LATCHED)
         self._status_pub = self.publisher(DiagnosticArray, 'planner_status', RELIABLE)
         self._diagnostics_pub = self.publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        # the layer it holds, active or not (the obstacles helper checks it)
+        self._held_pub = self.create_publisher(KeyValue, convert.HELD_TOPIC, LATCHED)
         self._collided = None  # the last collision flag of the simulator (edge: a new collision)
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
@@ -264,6 +266,7 @@ class PlannerNode(ManagedNode):
         self._obstacles_stamp = stamp or self._obstacles_stamp
         self._layer_log.note(f'obstacles: {int(occupied_cells(data).sum())} occupied cells '
                              f'(layer {convert.layer_digest(data, geometry)})')
+        self._held_pub.publish(convert.held_msg(self, data, geometry))
         if blocked:
             self.get_logger().error(f'{core.GOAL_BLOCKED}: the robot stops until the layer '
                                     'clears or a new goal comes')

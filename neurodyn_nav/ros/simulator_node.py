@@ -42,6 +42,7 @@ wall clock ``real_time_factor`` times faster than real time; the other nodes run
 
 import math
 
+from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from neurodyn_nav.core import loop
@@ -180,6 +181,8 @@ class SimulatorNode(ManagedNode):
         self._clock_pub = self.publisher(Clock, '/clock', CLOCK_QOS) \
             if self._publish_clock else None
         self._odom_pub = self.publisher(Odometry, 'odom', RELIABLE)
+        # the layer it holds, active or not (the obstacles helper checks it)
+        self._held_pub = self.create_publisher(KeyValue, convert.HELD_TOPIC, LATCHED)
         self._tf_pub = None
         if publish_tf and not tf.AVAILABLE:
             self.get_logger().warning('publish_tf: tf2_msgs is not installed, so no /tf (make '
@@ -276,6 +279,7 @@ class SimulatorNode(ManagedNode):
         self._obstacles_stamp = stamp or self._obstacles_stamp
         self._layer_log.note(f'obstacles: {int(occupied_cells(grid[0]).sum())} occupied cells '
                              f'(layer {convert.layer_digest(*grid)})')
+        self._held_pub.publish(convert.held_msg(self, *grid))
         self._check_inside(placed=True)
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
