@@ -69,8 +69,8 @@ def test_launch_file_names_existing_executables_nodes_and_files():
         assert executable(args['executable'])[0].endswith('/' + args['executable']), \
             'not installed in lib/neurodyn_nav'
         assert args['name'] in sections, f"{args['name']} has no section in {PARAMS}"
-    assert sorted(started) == ['controller', 'manager', 'obstacle_server', 'planner', 'scenario',
-                              'simulator']
+    assert sorted(started) == ['controller', 'manager', 'obstacle_server', 'planner',
+                               'scenario', 'simulator']
     strings = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                and isinstance(n.value, str)]
     for parts in (('config', 'neurodyn_nav.yaml'), ('config', 'neurodyn_nav.rviz'),
