@@ -141,3 +141,17 @@ def test_refused_goals_are_named_by_their_kind():
             planner.set_goal(*goal)
         assert navigation.goal_error(error.value) == code
     assert navigation.goal_error(GoalError('other')) == path_query.UNKNOWN
+
+
+def test_a_refused_goal_stops_the_planner_until_the_next():
+    planner = planner_on(np.pad(np.zeros((8, 18), dtype=bool), 1, constant_values=True))
+    planner.set_goal(15.5, 5.5)
+    planner.set_pose(2.5, 5.5, 0.0)
+    assert planner.cycle(50).state == states.PLANNING
+    planner.refuse_goal('goal refused: goal (0.500, 0.500) is inside an obstacle')
+    status = planner.cycle(1)
+    assert status.state == states.REFUSED and 'inside an obstacle' in status.reason
+    assert status.command is None and planner.goal is None
+    assert planner.field.target_cell is None  # the old goal is given up
+    planner.set_goal(15.5, 5.5)
+    assert planner.cycle(50).state == states.PLANNING

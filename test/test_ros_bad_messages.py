@@ -281,16 +281,19 @@ def test_nan_poses_are_ignored(system):
 
 
 def test_goal_off_the_map_or_inside_an_obstacle_is_refused(system):
+    """As in Nav2, a refused goal gives the old one up: the robot stops, the status says why."""
     stack, probe, geometry = system
-    restart_run(probe, geometry, boxes=[[30.0, 2.0, 31.9, 5.9]])
-    probe.send_goal(100.0, 100.0)
-    assert waits_for(stack, 'planner', 'ignoring goal: goal (100.000, 100.000) is off the map')
-    probe.send_goal(30.5, 3.5)
-    assert waits_for(stack, 'planner', 'ignoring goal: goal (30.500, 3.500) is inside an '
-                     'obstacle')
-    assert moving(probe), 'the robot should go on to the last good goal'
-    assert spin_until(probe.node, lambda: probe.states[-1][2]['goal'].startswith(
-        '45.000 15.000'), 3.0)
+    for goal, why in (((100.0, 100.0), 'goal (100.000, 100.000) is off the map'),
+                      ((30.5, 3.5), 'goal (30.500, 3.500) is inside an obstacle')):
+        restart_run(probe, geometry, boxes=[[30.0, 2.0, 31.9, 5.9]])
+        probe.send_goal(*goal)
+        assert waits_for(stack, 'planner', f'goal refused: {why}')
+        assert probe.wait_for_state('refused', 5.0), probe.state
+        reason = probe.states[-1][2].get('reason', '')
+        assert why in reason and 'goal' not in probe.states[-1][2], probe.states[-1]
+        assert not moving(probe, 1.0), 'the robot should stop'
+        spin_for(probe.node, 1.5)  # it stays refused until the next goal
+        assert probe.state == 'refused'
 
 
 def test_unreachable_goal_stops_the_robot(system):

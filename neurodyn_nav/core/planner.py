@@ -28,9 +28,10 @@ REACHED = 'reached'
 UNREACHABLE = 'unreachable'
 COLLIDED = 'collided'
 CANCELLED = 'cancelled'
+REFUSED = 'refused'
 #: Every state a :class:`PlanStatus` can be in (the status message of ``planner_status``).
 STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL, WAITING_FOR_POSE, WAITING_FOR_ACTIVITY, PLANNING,
-          REACHED, UNREACHABLE, COLLIDED, CANCELLED)
+          REACHED, UNREACHABLE, COLLIDED, CANCELLED, REFUSED)
 #: States in which the planner has no goal (a scenario driver sends it again).
 NO_GOAL_STATES = (WAITING_FOR_MAP, WAITING_FOR_GOAL)
 #: The reason of an UNREACHABLE status while the obstacle layer covers the goal.
@@ -307,6 +308,20 @@ class Planner:
         self.goal = None
         self.goal_blocked = False
         self.halt = (CANCELLED, 'the goal was cancelled: the robot stops until a new goal')
+
+    def refuse_goal(self, reason: str) -> None:
+        """
+        Refuse a goal (off the map, inside an obstacle): status REFUSED until a new goal.
+
+        As in Nav2, a new goal replaces the old one even when it fails: the old goal is given up
+        and the robot stops, and the status says why (``reason``, with the refused goal), so
+        that its sender sees it (docs/ros.md, "Goals").
+        """
+        if self.field is not None:
+            self.field.clear_target()
+        self.goal = None
+        self.goal_blocked = False
+        self.halt = (REFUSED, reason)
 
     def collided(self, reason='the robot entered an obstacle cell'):
         """Stop for a collision: status COLLIDED until the robot is placed anew or a new goal."""

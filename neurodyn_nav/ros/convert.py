@@ -37,6 +37,7 @@ _LEVELS = {
     states.UNREACHABLE: DiagnosticStatus.ERROR,
     states.COLLIDED: DiagnosticStatus.ERROR,
     states.CANCELLED: DiagnosticStatus.OK,
+    states.REFUSED: DiagnosticStatus.ERROR,
 }
 
 

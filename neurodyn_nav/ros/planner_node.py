@@ -286,6 +286,7 @@ class PlannerNode(ManagedNode):
         ``stream``: a goal that comes soon after the last and near it moves it (GoalStream);
         an action's goal is always a new goal.
         """
+        walks = False
         try:
             convert.check_frame(msg.header, self._frame, 'goal')
             x, y, yaw = convert.pose_from_msg(msg.pose)
@@ -294,12 +295,25 @@ class PlannerNode(ManagedNode):
                 self._pending_goal = msg
                 self.get_logger().info('goal received before the map: kept until a map comes')
                 return None
-            moves = self._goal_stream.moves(x, y, self._time.now())
-            if stream and moves and self._planner.goal is not None:
+            walks = self._goal_stream.moves(x, y, self._time.now()) and stream and \
+                self._planner.goal is not None
+            if walks:
                 self._planner.move_goal(x, y, yaw)  # a streamed goal: the target walks
             else:
                 self._planner.set_goal(x, y, yaw)
-        except (GoalError, ValueError) as error:
+        except GoalError as error:
+            if walks:  # a walking target over an obstacle cell: it stays where it was
+                self._reject('goal', str(error))
+                return error
+            # a goal off the map or in an obstacle is refused: the old goal is given up and the
+            # status says so until the next goal (Nav2; a malformed message below is ignored)
+            self._problem = f'goal: {error}'
+            self.get_logger().error(f'goal refused: {error}; the robot stops until a new goal')
+            self._planner.refuse_goal(f'goal refused: {error}')
+            self._goal_stream.forget()
+            self._cycle()
+            return error
+        except ValueError as error:
             self._reject('goal', str(error))
             return error
         self._problem = ''
@@ -413,8 +427,9 @@ class PlannerNode(ManagedNode):
     def _on_collision(self, msg: Bool) -> None:
         flag, before = bool(msg.data), self._collided
         self._collided = flag
+        halted = (core.COLLIDED, core.REACHED, core.CANCELLED, core.REFUSED)
         if not flag or before or self._planner.halt is not None and \
-                self._planner.halt[0] in (core.COLLIDED, core.REACHED, core.CANCELLED):
+                self._planner.halt[0] in halted:
             return
         where = '' if self._odom is None else \
             f' at ({self._odom[0]:.2f}, {self._odom[1]:.2f})'
