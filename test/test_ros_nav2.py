@@ -205,6 +205,38 @@ def test_an_unreachable_goal_ends_no_valid_path(system):
     assert 'unreachable' in got.result.error_msg
 
 
+def test_a_collision_and_a_covered_goal_end_with_nav2_codes(system):
+    probe = system
+    from neurodyn_nav.ros.convert import LATCHED
+    from std_msgs.msg import Bool
+    collision = probe.node.create_publisher(Bool, 'collision', LATCHED)
+    place(probe)
+    handle, _ = send(probe, *GOAL)
+    assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 30.0)
+    collision.publish(Bool(data=True))  # as the simulator reports one
+    got = result_of(probe, handle, 10.0)
+    assert got.status == GoalStatus.STATUS_ABORTED
+    assert got.result.error_code == 106 and 'collision' in got.result.error_msg, \
+        got.result.error_msg
+    collision.publish(Bool(data=False))
+    spin_for(probe.node, 0.5)
+    # a layer that comes over the goal while the robot drives: GOAL_OCCUPIED once it has
+    # stayed for unreachable_timeout (1 s here)
+    geometry = load_map(MAPS / 'open_50x30.yaml').geometry
+    place(probe)
+    handle, _ = send(probe, *GOAL)
+    assert spin_until(probe.node, lambda: probe.pose()[0] > START[0] + 1.0, 30.0)
+    cover = (GOAL[0] - 1.0, GOAL[1] - 1.0, GOAL[0] + 1.0, GOAL[1] + 1.0)
+    probe.obstacles_pub.publish(boxes_msg(geometry, [BOX, cover] + RING, probe.node))
+    got = result_of(probe, handle, 10.0)
+    probe.obstacles_pub.publish(boxes_msg(geometry, [BOX] + RING, probe.node))
+    assert got.status == GoalStatus.STATUS_ABORTED
+    assert got.result.error_code == ComputePathToPose.Result.GOAL_OCCUPIED, \
+        got.result.error_msg
+    assert 'the obstacles cover the goal' in got.result.error_msg
+    probe.node.destroy_publisher(collision)
+
+
 def compute(probe, goal, start=None):
     request = ComputePathToPose.Goal()
     request.goal = goal_pose(probe, *goal)

@@ -20,6 +20,10 @@ SUCCEEDED = 'SUCCEEDED'
 CANCELED = 'CANCELED'
 #: Nav2's FollowPath error code for a controller that cannot drive on (here: a collision)
 NO_VALID_CONTROL = 'NO_VALID_CONTROL'
+#: Outcomes after which the planner gives the goal up (the robot stops), as Nav2 does when a
+#: navigation is aborted: a goal that becomes reachable again is not driven to later
+GIVE_UP = (path_query.NO_VALID_PATH, path_query.GOAL_OCCUPIED, path_query.START_OCCUPIED,
+           path_query.TIMEOUT)
 
 
 @dataclass

@@ -301,13 +301,13 @@ class Planner:
             # from flipping between reached and planning at each message)
             self.halt = None
 
-    def cancel_goal(self):
-        """Drop the goal: status CANCELLED, the robot stops, until a new goal comes."""
+    def cancel_goal(self, reason: str = 'the goal was cancelled'):
+        """Drop the goal: status CANCELLED (``reason``), the robot stops, until a new goal."""
         if self.field is not None:
             self.field.clear_target()
         self.goal = None
         self.goal_blocked = False
-        self.halt = (CANCELLED, 'the goal was cancelled: the robot stops until a new goal')
+        self.halt = (CANCELLED, f'{reason}: the robot stops until a new goal')
 
     def refuse_goal(self, reason: str) -> None:
         """

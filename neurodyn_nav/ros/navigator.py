@@ -141,6 +141,8 @@ class Navigator:
         if outcome is not None:
             self._current = None
             done.set_result(outcome)
+            if outcome[0] in navigation.GIVE_UP:  # as Nav2: an aborted goal stops the robot
+                self._node.stop_goal(f'NavigateToPose aborted ({outcome[0]})')
             return
         if pose is None or not goal.feedback_due(now):
             return

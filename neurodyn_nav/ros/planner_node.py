@@ -327,15 +327,15 @@ class PlannerNode(ManagedNode):
             self._navigator.end('cancelled on cancel_goal')
         self.stop_goal()
 
-    def stop_goal(self) -> None:
-        """Cancel the goal (``cancel_goal``, or a NavigateToPose cancel): the robot stops."""
+    def stop_goal(self, reason: str = 'the goal was cancelled') -> None:
+        """Drop the goal (``cancel_goal``, a NavigateToPose cancel or abort): the robot stops."""
         if self._planner.goal is None and self._pending_goal is None:
             self.get_logger().info('cancel: there is no goal to cancel')
             return
         self._pending_goal = None
-        self._planner.cancel_goal()
+        self._planner.cancel_goal(reason)
         self._goal_stream.forget()
-        self.get_logger().info('goal cancelled: the robot stops until a new goal')
+        self.get_logger().info(f'{reason}: the robot stops until a new goal')
         self._cycle()
 
     # the Navigator's view of the node (ros/navigator.py)
@@ -354,8 +354,9 @@ class PlannerNode(ManagedNode):
         return self._time.now()
 
     def robot_pose(self):
-        """Return the newest map-frame pose (x, y, yaw), or None."""
-        return None if self._odom is None else self._odom[:3]
+        """Return the newest map-frame pose (x, y, yaw), or None (not the last cycle's)."""
+        pose = self._pose.pose()
+        return None if pose is None else pose[:3]
 
     def speed(self) -> float:
         """Return the newest odometry speed [m/s]."""
