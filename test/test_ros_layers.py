@@ -5,7 +5,8 @@ Every node has every layer (issue 13): obstacle changes in a row, each a separat
 process that starts, discovers the nodes and waits for their acknowledgements, 2.5 s here.
 
 The planner and the simulator run as processes; the test publishes the map. Each change is one
-``obstacles`` run (add, remove or clear of random boxes; ``--subscribers 2``): it must exit 0
+``obstacles`` run with no obstacle server (add, remove or clear of random boxes; ``--subscribers 2
+--no-server``; the server is test_ros_obstacle_server.py): it must exit 0
 with ``published to 2/2 subscriber(s), all acknowledged``, and afterwards the planner and the
 simulator must both hold the layer the helper printed (its fingerprint, logged by both nodes
 for every layer they take).
@@ -62,7 +63,8 @@ def test_changes_in_a_row_reach_planner_and_simulator(nodes, changes):
                 x, y = rng.uniform(2, 45), rng.uniform(2, 25)
                 boxes += [f'{x:.2f}', f'{y:.2f}', f'{x + rng.uniform(0.5, 4):.2f}',
                           f'{y + rng.uniform(0.5, 4):.2f}']
-        done = subprocess.run(executable('obstacles') + [action, *boxes, '--subscribers', '2'],
+        done = subprocess.run(executable('obstacles') + [action, *boxes, '--subscribers', '2',
+                                                         '--no-server'],
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, (change, done.stdout, done.stderr)
         assert 'published to 2/2 subscriber(s), all acknowledged' in done.stdout, \

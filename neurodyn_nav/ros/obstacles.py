@@ -51,8 +51,8 @@ from rclpy.utilities import remove_ros_args
 SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer goes out
 #: The obstacle server's service (ros/obstacle_server.py).
 SERVER_SERVICE = 'update_obstacles'
-#: [s] the nodes that take the layer on the graph this long, and no server: there is none
-SERVER_ABSENT = 1.0
+#: The obstacle server's node name (a server renamed is found within --server-wait only).
+SERVER_NODE = 'obstacle_server'
 #: The nodes' reports of the layer they hold: every publisher's last (transient-local).
 HELD_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -281,22 +281,20 @@ def _via_server(node: ObstaclesHelper, options):
     def on_graph() -> bool:  # a server (the graph lists our own client's service too)
         return node.count_services(service) > 0
 
-    peers = {'since': None}
+    def server_publishes() -> bool:
+        # the server's publisher of the layer can show before its service (seen under load)
+        return any(i.node_name == SERVER_NODE for i in
+                   node.get_publishers_info_by_topic(node.publisher.topic_name))
 
     def decided() -> bool:
-        # ready; or listed by the graph (then it becomes ready); or no server on the graph
-        # after --server-wait, or SERVER_ABSENT after the graph has shown the nodes that take
-        # the layer (discovery shows a node's services with its topics)
-        if client.service_is_ready() or on_graph():
-            return True
-        now = clock.now()
-        if peers['since'] is None and node.count_subscribers(node.publisher.topic_name) > 1:
-            peers['since'] = now
-        return now - began >= options.server_wait or \
-            peers['since'] is not None and now - peers['since'] >= SERVER_ABSENT
+        # ready; or on the graph (then it becomes ready); or no server within --server-wait.
+        # Decision: no earlier "absent" (seeing the nodes that take the layer for a while):
+        # discovery can show the server a second or more after them (seen in make test)
+        return client.service_is_ready() or on_graph() or server_publishes() or \
+            clock.now() - began >= options.server_wait
     spin.spin_until_stopped(node, until=decided, timeout=options.wait)
     if not client.service_is_ready():
-        if not on_graph():
+        if not (on_graph() or server_publishes()):
             return None
         spin.spin_until_stopped(node, until=client.service_is_ready, timeout=options.wait)
         if not client.service_is_ready():
@@ -343,8 +341,8 @@ def _run(node: ObstaclesHelper, options) -> int:
         code = _via_server(node, options)
         if code is not None:
             return code
-        print(f'obstacles: no obstacle server ({SERVER_SERVICE}) within {options.server_wait:g} '
-              's: publishing the layer myself, which lives only as long as this helper '
+        print(f'obstacles: no obstacle server ({SERVER_SERVICE}) on the graph: publishing the '
+              'layer myself, which lives only as long as this helper '
               '(--hold; `ros2 run neurodyn_nav obstacle_server` owns it for good)', flush=True)
     if options.map is not None:
         try:
