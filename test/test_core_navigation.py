@@ -155,3 +155,23 @@ def test_a_refused_goal_stops_the_planner_until_the_next():
     assert planner.field.target_cell is None  # the old goal is given up
     planner.set_goal(15.5, 5.5)
     assert planner.cycle(50).state == states.PLANNING
+
+
+def test_a_refused_goal_says_what_blocks_it():
+    """The map's obstacle, the inflation or the planning grid, with the clearances (issue 22)."""
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[:, 30] = True  # a wall at x = 15.0-15.25 on a 0.25 m map
+    ny, nx = mask.shape
+    planner = Planner(FieldParams(), robot_radius=1.0, planning_resolution=1.0)
+    planner.set_map(OccupancyMap(GridGeometry(nx, ny, 0.25, 0.0, 0.0),
+                                 np.where(mask, 100, 0).astype(np.int8)))
+    cases = ((7.6, 5.0, "the map's obstacle"),
+             (8.125, 5.0, 'the inflation: 0.50 m from the nearest obstacle'),
+             (6.125, 5.0, 'the planning grid: its 1 m cell'))
+    for x, y, expected in cases:
+        with pytest.raises(GoalError) as error:
+            planner.set_goal(x, y)
+        assert expected in str(error.value) and 'inside an obstacle' in str(error.value), \
+            str(error.value)
+        assert error.value.kind == GoalError.IN_OBSTACLE
+    planner.set_goal(4.5, 5.0)  # a cell whose map cells all have the clearance: taken

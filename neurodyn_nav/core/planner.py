@@ -268,12 +268,50 @@ class Planner:
         """Set the goal (yaw None: any heading); raises GoalError and keeps the old goal."""
         if self.field is None:
             raise GoalError('no map yet: a goal needs a map first')
-        self.field.set_target(x, y, yaw)
+        try:
+            self.field.set_target(x, y, yaw)
+        except GoalError as error:
+            if error.kind != GoalError.IN_OBSTACLE:
+                raise
+            raise GoalError(f'{error}: {self.what_blocks(x, y)}', kind=error.kind) from None
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
         self._cold = True
         self.goal_blocked = False
         self.halt = None
         self._visits.clear()
+
+    def what_blocks(self, x: float, y: float) -> str:
+        """
+        Return what blocks the point (x, y) [m]: an obstacle, the inflation or the planning grid.
+
+        With the clearance found (between map cell centres, the inflation's rule) and the one
+        needed (``robot_radius``), so that a refused goal says why (issue 22).
+        """
+        world = self.world
+        g = world.geometry
+        cell = g.cell_of(x, y)
+        if cell is None:
+            return 'off the map'
+        ix, iy = cell
+        raw = world.raw_mask()
+        if raw[iy, ix]:
+            if world.added_mask[iy, ix]:
+                return "an obstacle of the layer on 'obstacles'"
+            return "the map's obstacle" if world.known_mask[iy, ix] else 'an obstacle the scan saw'
+        reach = int(math.ceil((self.robot_radius + 2.0 * self.factor * g.resolution)
+                              / g.resolution))
+        y0, x0 = max(0, iy - reach), max(0, ix - reach)
+        rows, cols = np.nonzero(raw[y0:iy + reach + 1, x0:ix + reach + 1])
+        clearance = float(np.hypot(rows + y0 - iy, cols + x0 - ix).min() * g.resolution) \
+            if len(rows) else math.inf
+        found = f'{clearance:.2f} m' if math.isfinite(clearance) else \
+            f'more than {reach * g.resolution:.2f} m'
+        if world.occupied()[iy, ix]:
+            return (f'the inflation: {found} from the nearest obstacle (between cell centres), '
+                    f'more than robot_radius {self.robot_radius:g} m needed')
+        return (f'the planning grid: its {self.factor * g.resolution:g} m cell holds a map cell '
+                f'within robot_radius {self.robot_radius:g} m of an obstacle (the coarse '
+                f'reduction), though the goal itself is {found} from the nearest one')
 
     def move_goal(self, x, y, yaw=None):
         """
