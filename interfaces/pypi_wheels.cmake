@@ -16,3 +16,14 @@ function(keep_existing_include_dirs)
     endif()
   endforeach()
 endfunction()
+
+# find_package each message package a package of interfaces depends on, then keep its include
+# directories that exist (the one piece of set-up both packages here share).
+macro(find_message_dependencies)
+  find_package(ament_cmake REQUIRED)
+  find_package(rosidl_default_generators REQUIRED)
+  foreach(_dep ${ARGN})
+    find_package(${_dep} REQUIRED)
+  endforeach()
+  keep_existing_include_dirs(${ARGN})
+endmacro()

@@ -237,12 +237,13 @@ def test_bad_goals_are_refused_and_the_last_good_goal_stays(system, case):
 def test_a_goal_with_a_zero_or_a_non_unit_quaternion_is_taken(system):
     stack, probe, geometry = system
     restart_run(probe, geometry)
-    since = _marks(stack)
-    probe.goal_pub.publish(_goal(probe, x=40.0, q=Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)))
-    _logged(stack, ('planner',), 'goal: (40.00, 15.00), any heading', since)
-    since = _marks(stack)
-    probe.goal_pub.publish(_goal(probe, x=42.0, q=Quaternion(z=1.0, w=1.0)))  # 90 deg by hand
-    _logged(stack, ('planner',), 'goal: (42.00, 15.00), heading 1.571 rad', since)
+    # the planner's status says which goal it holds (its log of goals is quiet while they come
+    # faster than 3 in 2 s, and this one came right after restart_run's: the rerun it needed)
+    for q, x, held in ((Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), 40.0, '40.000 15.000 any'),
+                       (Quaternion(z=1.0, w=1.0), 42.0, '42.000 15.000 1.5708')):  # 90 deg
+        probe.goal_pub.publish(_goal(probe, x=x, q=q))
+        assert spin_until(probe.node, lambda: probe.states and
+                          probe.states[-1][2].get('goal') == held, 5.0), probe.states[-1:]
     probe.send_goal(*GOAL)
 
 

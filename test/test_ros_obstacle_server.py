@@ -13,7 +13,7 @@ import re
 from diagnostic_msgs.msg import KeyValue
 from neurodyn_nav.core.world import load_map
 from neurodyn_nav.ros import convert
-from neurodyn_nav.ros.obstacles import HELD_QOS, ObstacleLayer
+from neurodyn_nav.ros.obstacles import ObstacleLayer
 import pytest
 import rclpy
 from ros_nav import MAPS, overrides, spin_until, start_node
@@ -33,7 +33,8 @@ def system():
     node = rclpy.create_node('held_probe')
     held = {}
     node.create_subscription(KeyValue, convert.HELD_TOPIC,
-                             lambda msg: held.__setitem__(msg.key, msg.value), HELD_QOS)
+                             lambda msg: held.__setitem__(msg.key, msg.value),
+                             convert.HELD_QOS)
     geometry = load_map(MAPS / 'open_50x30.yaml').geometry
     empty = convert.layer_digest(ObstacleLayer(geometry).data(), geometry)
     # both nodes hold the server's empty layer (transient-local, however late they matched)

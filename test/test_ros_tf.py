@@ -27,8 +27,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_nav import map_msg, overrides, Probe, start_node, stop_all
-
-pytestmark = pytest.mark.skipif(not tf.AVAILABLE, reason='tf2_msgs is not installed')
+from tf2_msgs.msg import TFMessage  # noqa: F401 (installed here: make build builds it)
 
 OFFSET = (3.0, -2.0, 0.3)
 START = (5.0, 15.0, 0.0)

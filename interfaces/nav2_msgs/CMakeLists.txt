@@ -4,15 +4,9 @@
 cmake_minimum_required(VERSION 3.8)
 project(nav2_msgs)
 
-set(_deps builtin_interfaces std_msgs geometry_msgs nav_msgs action_msgs unique_identifier_msgs
-  service_msgs)
-find_package(ament_cmake REQUIRED)
-find_package(rosidl_default_generators REQUIRED)
-foreach(_dep ${_deps})
-  find_package(${_dep} REQUIRED)
-endforeach()
 include(${CMAKE_CURRENT_SOURCE_DIR}/../pypi_wheels.cmake)
-keep_existing_include_dirs(${_deps})
+find_message_dependencies(builtin_interfaces std_msgs geometry_msgs nav_msgs action_msgs
+  unique_identifier_msgs service_msgs)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "action/NavigateToPose.action"

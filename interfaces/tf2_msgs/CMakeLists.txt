@@ -3,14 +3,8 @@
 cmake_minimum_required(VERSION 3.8)
 project(tf2_msgs)
 
-set(_deps builtin_interfaces std_msgs geometry_msgs)
-find_package(ament_cmake REQUIRED)
-find_package(rosidl_default_generators REQUIRED)
-foreach(_dep ${_deps})
-  find_package(${_dep} REQUIRED)
-endforeach()
 include(${CMAKE_CURRENT_SOURCE_DIR}/../pypi_wheels.cmake)
-keep_existing_include_dirs(${_deps})
+find_message_dependencies(builtin_interfaces std_msgs geometry_msgs)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TFMessage.msg"

@@ -11,6 +11,7 @@ measured with ``time.perf_counter``. docs/ros.md, "Time".
 
 import math
 
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.clock import Clock, ClockType
 
 #: [s] a stamp this far ahead of the node clock comes from another clock (use_sim_time set on
@@ -23,6 +24,17 @@ JUMP_TOLERANCE = 1e-3
 def stamp_seconds(stamp) -> float:
     """Return a builtin_interfaces/Time as seconds (0.0 for an unset stamp)."""
     return int(stamp.sec) + int(stamp.nanosec) * 1e-9
+
+
+def stamp_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds (0 for an unset stamp)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_msg(nanoseconds: int) -> TimeMsg:
+    """Return integer ``nanoseconds`` as a builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
 
 
 def steady_clock() -> Clock:

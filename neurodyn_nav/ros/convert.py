@@ -144,6 +144,9 @@ def layer_digest(data, geometry: GridGeometry) -> str:
 #: qualified name, value :func:`layer_digest`; transient-local): the ``obstacles`` helper checks
 #: it after a change (docs/ros.md, "Every node has every layer").
 HELD_TOPIC = 'obstacles_held'
+#: Reading the reports: every publisher's last one (transient-local, a deep history).
+HELD_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def held_msg(node, data, geometry: GridGeometry) -> KeyValue:

@@ -22,17 +22,12 @@ from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import LoadMap
 from neurodyn_nav.core.world import load_map, MapError, resample
 from neurodyn_nav.ros import convert
+from neurodyn_nav.ros.clock import stamp_ns, time_msg
 from neurodyn_nav.ros.convert import LATCHED
 from neurodyn_nav.ros.obstacles import apply_change, ObstacleLayer, parse_change, SERVER_SERVICE
 from neurodyn_nav.ros.params import ParameterError, ParameterSet
 from neurodyn_nav.ros.spin import spin_node
 from rclpy.node import Node
-
-SERVICE = SERVER_SERVICE
-
-
-def _stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 class ObstacleServer(Node):
@@ -52,7 +47,7 @@ class ObstacleServer(Node):
         self._map_publisher = None
         self._foreign = None   # (data, geometry, stamp) of a layer that came before the map
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
-        self.create_service(LoadMap, SERVICE, self._on_change)
+        self.create_service(LoadMap, SERVER_SERVICE, self._on_change)
         if map_file:
             try:
                 occupancy = load_map(map_file)
@@ -65,7 +60,8 @@ class ObstacleServer(Node):
             self._take_geometry(occupancy.geometry)
         else:
             self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
-        self.get_logger().info(f'obstacle_server: serving {self.resolve_topic_name(SERVICE)}; '
+        service = self.resolve_service_name(SERVER_SERVICE)
+        self.get_logger().info(f'obstacle_server: serving {service}; '
                                + ('the layer on the map of ' + map_file if map_file else
                                   'waiting for a map on ' + self.resolve_topic_name('map')))
 
@@ -101,7 +97,7 @@ class ObstacleServer(Node):
         except (MapError, ValueError) as error:
             self.get_logger().error(f'ignoring obstacles: {error}')
             return
-        stamp = _stamp_ns(msg.header)
+        stamp = stamp_ns(msg.header.stamp)
         if convert.layer_digest(data, geometry) == self._digest or stamp and stamp < self._stamp:
             return  # its own, or older than the layer held (unstamped: new, as for the nodes)
         stamp = stamp or self._now_ns()
@@ -140,13 +136,11 @@ class ObstacleServer(Node):
     def _now_ns(self) -> int:
         return max(self.get_clock().now().nanoseconds, self._stamp + 1)
 
-    def _publish(self, stamp_ns: int) -> OccupancyGrid:
-        """Publish the held layer stamped ``stamp_ns``; return the message."""
-        self._stamp = stamp_ns
+    def _publish(self, stamp: int) -> OccupancyGrid:
+        """Publish the held layer stamped ``stamp`` [ns]; return the message."""
+        self._stamp = stamp
         self._digest = convert.layer_digest(self._layer.data(), self._layer.geometry)
-        stamp = OccupancyGrid().header.stamp
-        stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        msg = self._layer.to_msg(frame_id=self._frame, stamp=stamp)
+        msg = self._layer.to_msg(frame_id=self._frame, stamp=time_msg(stamp))
         self._publisher.publish(msg)
         return msg
 

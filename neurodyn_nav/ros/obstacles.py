@@ -45,7 +45,6 @@ from neurodyn_nav.ros.convert import LATCHED
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 
 SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer goes out
@@ -53,9 +52,6 @@ SETTLE = 0.3  # [s] the subscriber counts must hold this long before the layer g
 SERVER_SERVICE = 'update_obstacles'
 #: The obstacle server's node name (a server renamed is found within --server-wait only).
 SERVER_NODE = 'obstacle_server'
-#: The nodes' reports of the layer they hold: every publisher's last (transient-local).
-HELD_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ObstacleLayer:
@@ -152,7 +148,8 @@ class ObstaclesHelper(Node):
         self.create_subscription(OccupancyGrid, 'map', self._on_map, LATCHED)
         self.create_subscription(OccupancyGrid, 'obstacles', self._on_obstacles, LATCHED)
         self.held = {}  # node -> the layer digest it reports holding
-        self.create_subscription(KeyValue, convert.HELD_TOPIC, self._on_held, HELD_QOS)
+        self.create_subscription(KeyValue, convert.HELD_TOPIC, self._on_held,
+                                 convert.HELD_QOS)
 
     def _on_held(self, msg: KeyValue) -> None:
         self.held[msg.key] = msg.value

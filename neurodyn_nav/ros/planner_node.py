@@ -31,7 +31,7 @@ from neurodyn_nav.core.navigation import NavigationParams
 from neurodyn_nav.core.sensing import ObstacleLayerParams, ScanLayer
 from neurodyn_nav.core.world import MapError, occupied_cells
 from neurodyn_nav.ros import convert, navigator
-from neurodyn_nav.ros.clock import age_reason, NodeTime
+from neurodyn_nav.ros.clock import age_reason, NodeTime, stamp_ns
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
 from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
@@ -52,10 +52,6 @@ SLICE = 0.01
 SLICE_POLL = 0.001
 #: scans that may wait for the odometry of their stamps (tf2's message filter queue)
 PENDING_SCANS = 10
-
-
-def _stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 class PlannerNode(ManagedNode):
@@ -253,7 +249,7 @@ class PlannerNode(ManagedNode):
         except (MapError, ValueError) as error:
             self._reject('obstacles', str(error))
             return
-        stamp = _stamp_ns(msg.header)
+        stamp = stamp_ns(msg.header.stamp)
         if stamp and self._obstacles_stamp and stamp < self._obstacles_stamp:
             self.get_logger().info('obstacles older than the layer in use (header.stamp): '
                                    'ignored')

@@ -57,7 +57,7 @@ from neurodyn_nav.core.robot import (
 from neurodyn_nav.core.sensing import ScanParams, simulate_scan
 from neurodyn_nav.core.world import MapError, OccupancyMap, occupied_cells, World
 from neurodyn_nav.ros import convert, tf
-from neurodyn_nav.ros.clock import NodeTime, steady_clock
+from neurodyn_nav.ros.clock import NodeTime, stamp_ns, steady_clock
 from neurodyn_nav.ros.convert import LATCHED, RELIABLE, SENSOR
 from neurodyn_nav.ros.lifecycle import ManagedNode
 from neurodyn_nav.ros.logs import StreamLog
@@ -70,10 +70,6 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool
-
-
-def _stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 #: /clock as rclpy's time source subscribes to it
@@ -266,7 +262,7 @@ class SimulatorNode(ManagedNode):
         except (MapError, ValueError) as error:
             self.get_logger().error(f'ignoring obstacles: {error}; keeping the last good layer')
             return
-        stamp = _stamp_ns(msg.header)
+        stamp = stamp_ns(msg.header.stamp)
         if stamp and self._obstacles_stamp and stamp < self._obstacles_stamp:
             return  # older than the layer in use
         if self._world is not None:
