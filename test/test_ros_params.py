@@ -9,6 +9,7 @@ runner's ``load_params`` accepts the file (``NODE_ONLY`` in sync).
 
 from dataclasses import fields
 import math
+import time
 
 from neurodyn_nav.core.config import (
     FIELD_NAMES,
@@ -43,11 +44,23 @@ def node():
     rclpy.try_shutdown()
 
 
-def call(node, service_type, name, request, timeout=20.0):
+def call(node, service_type, name, request, timeout=20.0, resend=2.0):
+    """
+    Call a service; send the request again every ``resend`` [s] until it is answered.
+
+    A node just started lists its service before its reply writer has matched this client, and
+    a reply sent then is lost (seen once in make test, with no answer in 20 s); the parameter
+    requests here are idempotent, so sending one again is safe.
+    """
     client = node.create_client(service_type, name)
     assert client.wait_for_service(timeout_sec=timeout), f'no service {name}'
-    future = client.call_async(request)
-    assert spin_until(node, future.done, timeout)
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        if spin_until(node, future.done, resend):
+            break
+        client.remove_pending_request(future)
+        assert time.monotonic() < deadline, f'no answer from {name} within {timeout:g} s'
     node.destroy_client(client)
     return future.result()
 
