@@ -210,7 +210,8 @@ def test_the_spread_runs_on_numba_threads_with_the_same_bits(monkeypatch):
     monkeypatch.setattr(kernel, 'PARALLEL_NEURONS', 1)  # every box on threads, small map too
     planners = {}
     for threads in (0, 1):
-        planner = planners[threads] = Planner(FieldParams(kernel='numba', spread_threads=threads))
+        planner = planners[threads] = Planner(FieldParams(
+            kernel='numba', spread_threads=threads, cold_start='synchronous'))
         planner.set_map(corridor_map())
         planner.set_goal(55.5, 2.5)
         planner.set_pose(2.5, 2.5, 0.0)

@@ -36,6 +36,10 @@ import numpy as np
 
 #: Values of ``FieldParams.kernel``: the extended-exponent kernels and the log-sum-exp reference.
 KERNELS = ('auto', 'numba', 'numpy', 'logsumexp')
+#: Values of ``FieldParams.cold_start``: Gauss-Seidel sweeps, or the paper's synchronous updates.
+COLD_STARTS = ('sweep', 'synchronous')
+#: The sweeps' orders (rows, columns): +1 ascending, -1 descending; a cold start cycles them.
+SWEEP_ORDERS = ((1, 1), (1, -1), (-1, -1), (-1, 1))
 
 
 def prepare_kernel(params) -> None:
@@ -85,6 +89,7 @@ class FieldParams:
     kernel: str = 'auto'        # log domain: auto | numba | numpy | logsumexp (decision 19)
     kernel_threads: int = 1     # numba kernel: 1 one thread, 0 numba's threads on big updates
     spread_threads: int = 0     # the same while the activity spreads to the waiting robot
+    cold_start: str = 'sweep'   # sweep | synchronous (the paper): the cold start (decision 23)
 
     _RANGES = {
         'n_theta': (4, 360), 'A': (1e-6, 1e6), 'mu': (1e-9, 1e6), 'r0': (1e-6, 100.0),
@@ -106,6 +111,9 @@ class FieldParams:
         if self.kernel not in KERNELS:
             raise ValueError(f'planner parameter kernel must be one of {KERNELS}, got '
                              f'{self.kernel!r}')
+        if self.cold_start not in COLD_STARTS:
+            raise ValueError(f'planner parameter cold_start must be one of {COLD_STARTS}, got '
+                             f'{self.cold_start!r}')
         if self.kernel == 'numba' and not ext_kernel.numba_available():
             raise ValueError("planner parameter kernel='numba' needs numba (pip install numba); "
                              "'auto' runs the numpy kernel without it")
@@ -203,6 +211,9 @@ class NeuralField:
         self._reach_joined = np.zeros(4, dtype=np.int64)  # its box of the neurons that joined
         self._reach_growing = False
         self._reach_box = None  # [y0, y1, x0, x1] cells that joined the reach in its last growth
+        self._sweeps = 0  # sweeps of the present cold start (decision 23)
+        self._sweep_phase = 0  # its first order in SWEEP_ORDERS
+        self._quiet_sweeps = 0  # the last sweeps in a row that made no neuron positive
         if obstacles is not None:
             self.set_obstacles(obstacles)
 
@@ -371,6 +382,71 @@ class NeuralField:
                 self._update_linear()
             self._grow_reach()
             self.iterations += 1
+        self.update_seconds += time.perf_counter() - start
+
+    @property
+    def can_sweep(self) -> bool:
+        """Return True when :meth:`sweep` can run: the numba kernel of the ext form is loaded."""
+        return (self._repr == 'ext' and self.params.kernel in ('auto', 'numba')
+                and ext_kernel.numba_kernel() is not None)
+
+    def begin_sweeps(self, *, toward=None) -> None:
+        """
+        Start a cold start by sweeps (decision 23): every neuron at zero, the reach restarted.
+
+        The fixed point of eqn (6) does not depend on the activity it starts from, so the old
+        landscape is dropped; the sweeps then build the present target's alone. ``toward`` (a
+        neuron, the robot's): the first sweep runs from the target towards it.
+        """
+        self._sweep_phase = 0
+        if toward is not None and self._target_cell is not None:
+            ix, iy = self._target_cell
+            order = (1 if toward[1] >= iy else -1, 1 if toward[2] >= ix else -1)
+            self._sweep_phase = SWEEP_ORDERS.index(order)
+        self._state[...] = 0.0
+        if self._exponent is not None:
+            self._exponent[...] = ext_kernel.ZERO_EXP
+        self._sweeps = 0
+        self._quiet_sweeps = 0
+        self._reset_reach()
+        self.touch()
+
+    def sweep(self, count: int = 1) -> None:
+        """
+        Run ``count`` Gauss-Seidel sweeps of eqn (6) over the whole grid (decision 23).
+
+        Each sweep visits every neuron once, in place, in the next of :data:`SWEEP_ORDERS`, and
+        converges to the same fixed point as :meth:`update`. The reach is the positive support
+        (the sweeps start from zero: :meth:`begin_sweeps`); it grows until four sweeps in a row,
+        one of each order, add no positive neuron. Counted as updates (``iterations``).
+        """
+        if not self.can_sweep:
+            raise RuntimeError('sweeps need the numba kernel of the ext form (can_sweep)')
+        compiled = ext_kernel.numba_kernel()
+        spec = self._kernel_spec()
+        result = np.zeros(3)
+        start = time.perf_counter()
+        p, g = self._pad, self.geometry
+        for _ in range(int(count)):
+            order = SWEEP_ORDERS[(self._sweep_phase + self._sweeps) % len(SWEEP_ORDERS)]
+            compiled.sweep(self._state, self._exponent, p, order[0], order[1], spec['dx'],
+                           spec['dy'], spec['k2'], spec['w'], spec['oi'], spec['nslots'],
+                           self._free_padded, self._obstacles_padded, spec['target_k'],
+                           spec['tx'], spec['ty'], spec['decay'], spec['gain'], spec['E'],
+                           ext_kernel.exponent_block(spec['E']), result)
+            self._sweeps = self._sweeps + 1
+            rmax, rmin, new = float(result[0]), float(result[1]), int(result[2])
+            self.last_delta = 0.0 if rmax <= 0.0 else max(
+                math.log(rmax) if rmax < math.inf else math.inf,
+                -math.log(rmin) if rmin > 0.0 else math.inf)
+            self.last_new_positive = new
+            self._quiet_sweeps = 0 if new else self._quiet_sweeps + 1
+            self.iterations += 1
+        self._reach[:, p:p + g.ny, p:p + g.nx] = self._state[:, p:p + g.ny, p:p + g.nx] > 0.0
+        self._reach_growing = self._target is not None and \
+            self._quiet_sweeps < len(SWEEP_ORDERS)
+        self._reach_box = [0, g.ny, 0, g.nx]
+        self.touch()  # the next update recomputes every neuron
         self.update_seconds += time.perf_counter() - start
 
     # ----------------------------------------------------------------------------- reach

@@ -94,6 +94,11 @@ def _compile():
         reach = np.zeros((4, 3, 3), dtype=np.bool_)
         kernel_numba.grow_reach(reach, reach.copy(), *spec[:5], *spec[5:8], spec[9], spec[10],
                                 *spec[11:13], np.zeros(4, dtype=np.int64))
+        m, e = _warm_args()[:2]
+        kernel_numba.sweep(m, e, 0, 1, 1, *spec[5:8], spec[8], spec[9], spec[10],
+                           np.ones((1, 3, 3), dtype=np.bool_),
+                           np.zeros((3, 3), dtype=np.bool_), -1, 0, 0, 0.5, 0.1, 1.0, 0,
+                           np.zeros(3))
         _numba_kernel = kernel_numba
     except Exception as error:  # numba missing or unusable: the numpy twin runs
         _numba_error = f'{type(error).__name__}: {error}'

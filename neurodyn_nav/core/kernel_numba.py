@@ -450,3 +450,113 @@ def grow_reach(reach, scratch, pad, y0, y1, x0, x1, dxs, dys, k2s, ois, nslots, 
                 r_row[c] = s_row[c]
     box[0], box[1], box[2], box[3] = by0, by1, bx0, bx1
     return joined
+
+
+@numba.njit(inline='always', **J)
+def pow2(d):
+    """Return ``2**d`` exactly for an integer ``d`` <= 1023 (0 below the normal range)."""
+    return 0.0 if d < -1022 else as_float((d + BIAS) << 52)
+
+
+@numba.njit(**J)
+def sweep(m, e, pad, sy, sx, dxs, dys, k2s, ws, ois, nslots, free, obstacles, target_k, tx, ty,
+          decay, gain, E, e_block, result):
+    """
+    One Gauss-Seidel sweep of every neuron, in place, rows and columns in the order ``sy, sx``.
+
+    The cold start's rule (docs/planner.md, decision 23): each neuron gets eqn (6)'s update from
+    its neighbours as they are now, this sweep's included, so that activity crosses the grid
+    along the sweep's direction in one sweep (cell by cell, every heading of a cell in turn).
+    Each term is scaled relative to the largest block among the neuron's terms, as in the
+    general rule, by a power of two built from its bits (a term more than 1022 binary orders
+    below it is dropped). ``result`` gets the largest and the smallest ratio new/old over the
+    neurons positive before and after, and the count of new positives (as floats).
+    """
+    n_theta, hp, wp = m.shape
+    ny, nx = hp - 2 * pad, wp - 2 * pad
+    plane_size = hp * wp
+    mf = m.reshape(n_theta * plane_size)
+    ef = e.reshape(n_theta * plane_size)
+    ff = free.reshape(free.shape[0] * plane_size).view(np.uint8)
+    of = obstacles.reshape(plane_size).view(np.uint8)
+    width = dxs.shape[1]
+    step = np.empty((n_theta, width), dtype=np.int64)  # flat offset of each motion's neighbour
+    gate = np.empty((n_theta, width), dtype=np.int64)  # flat offset of its free plane
+    for k in range(n_theta):
+        for s in range(nslots[k]):
+            step[k, s] = (k2s[k, s] - k) * plane_size + dys[k, s] * wp + dxs[k, s]
+            gate[k, s] = ois[k, s] * plane_size - k * plane_size
+    rmax, rmin, new_positive = 0.0, math.inf, 0
+    for qy in range(ny):
+        iy = qy if sy > 0 else ny - 1 - qy
+        for qx in range(nx):
+            ix = qx if sx > 0 else nx - 1 - qx
+            cell = (iy + pad) * wp + ix + pad
+            is_obstacle = of[cell] != 0
+            at_target = iy == ty and ix == tx
+            for k in range(n_theta):
+                i = k * plane_size + cell
+                ns = nslots[k]
+                mi = mf[i]
+                ei = np.int64(ef[i])
+                is_target = at_target and (target_k == -1 or target_k == k)
+                total = 0.0
+                ref = ei
+                fast = mi != 0.0 and decay > 0.0
+                if fast:  # relative to its own block: one pass (every term within the window)
+                    for s in range(ns):
+                        j = i + step[k, s]
+                        mj = mf[j]
+                        if ff[i + gate[k, s]] != 0 and mj > 0.0:
+                            d = np.int64(ef[j]) - ei
+                            fast = fast and not beyond(d)
+                            total += (ws[k, s] * mj) * pow2(d)
+                    if (is_target or is_obstacle) and e_block > ref:
+                        fast = False
+                if not fast:  # relative to the largest block among the terms
+                    ref = ei if (mi != 0.0 and decay > 0.0) else np.int64(ZERO_EXP)
+                    if (is_target or is_obstacle) and e_block > ref:
+                        ref = np.int64(e_block)
+                    for s in range(ns):
+                        j = i + step[k, s]
+                        if ff[i + gate[k, s]] != 0 and mf[j] > 0.0 and ef[j] > ref:
+                            ref = np.int64(ef[j])
+                    if ref == ZERO_EXP:
+                        continue  # no input and no activity: it stays at zero
+                    total = 0.0
+                    for s in range(ns):
+                        j = i + step[k, s]
+                        mj = mf[j]
+                        if ff[i + gate[k, s]] != 0 and mj > 0.0:
+                            total += (ws[k, s] * mj) * pow2(np.int64(ef[j]) - ref)
+                if is_target:
+                    total += E * pow2(-ref)  # ref >= e_block: within range
+                if is_obstacle:
+                    total -= E * pow2(-ref)
+                value = gain * total
+                if decay > 0.0 and mi != 0.0:
+                    value += decay * mi * pow2(ei - ref)
+                if value == 0.0:
+                    nm, ne = 0.0, np.int64(ZERO_EXP)
+                else:
+                    biased = (as_bits(value) >> 52) & 0x7FF
+                    if biased == 0:  # subnormal: the general form
+                        nm, fe = math.frexp(value)
+                        b = 64 * ((fe - 1) // 64)
+                        nm = math.ldexp(value, -b)
+                    else:
+                        b = 64 * ((biased - 1023) // 64)  # 2**(fe - 1) <= |value|
+                        nm = value * pow2(-b)
+                    ne = ref + b
+                if nm > 0.0:
+                    if mi > 0.0:
+                        ratio = nm / mi
+                        if ne != ei:
+                            ratio *= pow2(min(ne - ei, 1023))
+                        rmax = max(rmax, ratio)
+                        rmin = min(rmin, ratio)
+                    else:
+                        new_positive += 1
+                mf[i] = nm
+                ef[i] = ne
+    result[0], result[1], result[2] = rmax, rmin, new_positive

@@ -91,6 +91,9 @@ class PathQuery:
                                        0.0 if start[2] is None else start[2])
         first = field.iterations
         threads = planner.field_params.spread_threads
+        sweeping = planner.field_params.cold_start == 'sweep' and field.can_sweep
+        if sweeping:  # to the same fixed point in far fewer passes (decision 23)
+            field.begin_sweeps(toward=start_neuron)
         while True:
             # the ascent of the settled landscape: the first ascent to reach the target is the
             # transient's, which can be much longer (1.5 x the optimum on a generated world)
@@ -107,7 +110,10 @@ class PathQuery:
                 return PathResult(TIMEOUT, f'no whole path within {budget:g} s of compute',
                                   updates=field.iterations - first,
                                   seconds=time.perf_counter() - began)
-            field.update(1, threads=threads)
+            if sweeping:
+                field.sweep(1)
+            else:
+                field.update(1, threads=threads)
         poses = [field.pose_of(n) for n in neurons]
         if g.cell_of(goal[0], goal[1]) == g.cell_of(*poses[-1][:2]):
             poses[-1] = (float(goal[0]), float(goal[1]),

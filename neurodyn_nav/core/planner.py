@@ -132,6 +132,7 @@ class Planner:
         self._sensed = None     # bool [iy, ix] of the map's shape as last given (set_sensed)
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
         self._cold = False  # a new goal or field whose activity has not reached the robot yet
+        self._sweeping = None  # this cold start runs sweeps (True), updates (False), undecided
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
         self.cusp_reach = 0.1
@@ -188,6 +189,7 @@ class Planner:
         if not same:
             self.present = None
             self._cold = True
+            self._sweeping = None
             self.goal_blocked = False
         self._visits.clear()
         self._apply_obstacles(retarget=not same)
@@ -276,6 +278,7 @@ class Planner:
             raise GoalError(f'{error}: {self.what_blocks(x, y)}', kind=error.kind) from None
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
         self._cold = True
+        self._sweeping = None
         self.goal_blocked = False
         self.halt = None
         self._visits.clear()
@@ -594,9 +597,16 @@ class Planner:
         """
         deadline = time.perf_counter() + budget
         threads = self.field_params.spread_threads  # the robot waits: both cores (decision 20)
+        if self._sweeping is None and self.spreading():  # decided once per cold start
+            self._sweeping = (self.field_params.cold_start == 'sweep' and self.field.can_sweep)
+            if self._sweeping:
+                self.field.begin_sweeps(toward=self.present)
         while self.spreading() and time.perf_counter() + cost <= deadline:
             start = time.perf_counter()
-            self.field.update(1, threads=threads)
+            if self._sweeping:
+                self.field.sweep(1)
+            else:
+                self.field.update(1, threads=threads)
             cost = time.perf_counter() - start
         return self.spreading()
 
@@ -625,7 +635,9 @@ class Planner:
                 self.field.update(updates)
             return PlanStatus(WAITING_FOR_GOAL)
         began = time.perf_counter()
-        self.field.update(updates)
+        if not (budget > 0.0 and self._sweeping is not False and self.spreading()
+                and self.field_params.cold_start == 'sweep' and self.field.can_sweep):
+            self.field.update(updates)  # (a cold start by sweeps: the sweeps replace it)
         if budget > 0.0:
             spent = time.perf_counter() - began
             self.spread(budget - spent, cost=spent / max(1, updates))

@@ -423,3 +423,36 @@ def generate(seed, *, kind=None, size=(40, 120), robot_radius=1.0, clearance=1.0
         if accept is None or accept(world):
             return world
     raise WorldError(f'seed {seed}: no acceptable {kind} world in {attempts} draws')
+
+
+def nav2_benchmark_map(seed: int, *, size: float = 100.0, resolution: float = 0.05,
+                       density: float = 0.1) -> OccupancyMap:
+    """
+    Return a map like Nav2's planner benchmark's: ``size`` [m] square, random obstacles.
+
+    Round and square obstacles of 0.5-3 m [m] at random places until ``density`` (0..0.9) of
+    the cells are occupied, a one-cell wall round the border; cells of ``resolution`` [m].
+    """
+    if not (0.0 <= density <= 0.9):
+        raise WorldError(f'density must be in [0, 0.9], got {density!r}')
+    if not (resolution > 0.0 and size >= 10.0 * resolution):
+        raise WorldError(f'size {size!r} m must be at least 10 cells of {resolution!r} m')
+    rng = np.random.default_rng(seed)
+    n = int(round(size / resolution))
+    occupied = np.zeros((n, n), dtype=bool)
+    ys, xs = np.ogrid[0:n, 0:n]
+    target = density * n * n
+    while occupied.sum() < target:
+        half = rng.uniform(0.25, 1.5) / resolution  # [cells]
+        cx, cy = rng.uniform(0, n, 2)
+        x0, x1 = max(0, int(cx - half)), min(n, int(cx + half) + 1)
+        y0, y1 = max(0, int(cy - half)), min(n, int(cy + half) + 1)
+        if rng.random() < 0.5:  # round
+            occupied[y0:y1, x0:x1] |= ((xs[:, x0:x1] - cx) ** 2 + (ys[y0:y1] - cy) ** 2
+                                       <= half * half)
+        else:
+            occupied[y0:y1, x0:x1] = True
+    occupied[[0, -1], :] = True
+    occupied[:, [0, -1]] = True
+    data = np.where(occupied, OCCUPIED, FREE).astype(np.int8)
+    return OccupancyMap(GridGeometry(n, n, resolution, 0.0, 0.0), data)

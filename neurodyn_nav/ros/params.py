@@ -170,6 +170,9 @@ FIELD_DESCRIPTIONS = {
     'kernel_threads': 'numba kernel threads: 1 one thread, 0 numba threads on big updates',
     'spread_threads': 'numba kernel threads while the activity spreads to the waiting robot '
                       '(after a goal or a map): 0 numba threads on big updates, 1 one thread',
+    'cold_start': 'how the landscape is built while the robot waits after a goal or a map: '
+                  'sweep (Gauss-Seidel sweeps to the same fixed point, decision 23) or '
+                  'synchronous (the paper: one hop per update)',
 }
 
 
