@@ -215,3 +215,26 @@ def test_the_paper_is_one_parameter_away():
     assert status.state == PLANNING and planner._sweeping is False
     # one hop per update: the front needed as many updates as the route has hops, or more
     assert updates >= len(planner.field.rollout(planner.present, 100000)) - 1
+
+
+def test_the_other_orders_fill_in_after_the_first_command():
+    """One sweep put the robot in the landscape; the next cycles sweep the other three orders."""
+    planner, status, sweeps = cold_start('sweep', yaw=0.0)
+    field = planner.field
+    assert status.state == PLANNING and sweeps < 4
+    for _ in range(4 - sweeps):
+        before = field.iterations
+        assert planner.cycle(1).state == PLANNING
+        assert field.iterations == before + 1
+    assert field.sweeps == 4
+    assert planner.cycle(1).state == PLANNING and field.sweeps == 4  # the synchronous rule
+    # a box on the route just ahead: the landscape round the robot has other ways at once
+    x, y, _ = field.pose_of(field.rollout(planner.present, 3)[-1])
+    g = field.geometry
+    data = np.zeros((g.ny, g.nx), dtype=np.int8)
+    ix, iy = g.cell_of(x, y)
+    data[iy - 1:iy + 2, ix - 1:ix + 2] = 100
+    planner.set_obstacles(data, g)
+    status = planner.cycle(1)
+    assert status.state == PLANNING
+    assert all(not planner.planning_mask()[g.cell_of(*p[:2])[::-1]] for p in status.plan)

@@ -120,3 +120,24 @@ def test_planner_handles_a_real_nav2_map():
     print(f'tb3_sandbox: {figures}')
     assert figures['neurons'] == 384 * 384 * 24
     assert figures['reached_goal'] and figures['hops'] > 50
+
+
+def test_a_change_is_inflated_and_reduced_in_its_box_as_the_whole_map_is():
+    """World.occupied and Planner.planning_mask after a change: the whole map's result."""
+    from neurodyn_nav.core.world import downsample, downsample_changed, inflate, inflate_changed
+    rng = np.random.default_rng(4)
+    for trial in range(30):
+        ny, nx = rng.integers(5, 60, 2)
+        old = rng.random((ny, nx)) < 0.1
+        new = old.copy()
+        y, x = rng.integers(0, ny), rng.integers(0, nx)
+        h, w = rng.integers(1, 8, 2)
+        new[y:y + h, x:x + w] = rng.random() < 0.5
+        if trial % 5 == 0:
+            new = old.copy()  # no change
+        radius = float(rng.uniform(0.0, 4.0))
+        assert np.array_equal(inflate_changed(new, old, inflate(old, radius), radius),
+                              inflate(new, radius))
+        factor = int(rng.integers(1, 6))
+        assert np.array_equal(downsample_changed(new, old, downsample(old, factor), factor),
+                              downsample(new, factor))

@@ -361,6 +361,19 @@ NAV2_MAPS = ('tb3_sandbox', 'smoothers_world', 'depot')
 DOCS = pathlib.Path(__file__).resolve().parents[2] / 'docs'  # the source tree's docs/
 
 
+def scale(docs):
+    """Run the scale section (cli/bench_scale.py); write it and its figure; return it."""
+    import os
+    from neurodyn_nav.cli import bench_scale
+    load = 'load average {:.2f} / {:.2f} / {:.2f} at the start'.format(*os.getloadavg())
+    results = bench_scale.bench_scale()
+    results['topics'] = bench_scale.over_topics_scale()
+    bench_scale.scale_plot(results, docs / 'figures' / 'bench_scale.png')
+    write_section(docs / 'benchmarks.md', 'scale', bench_scale.scale_section(results, load=load))
+    print(f'wrote the scale section of {docs / "benchmarks.md"}', flush=True)
+    return results
+
+
 def main(argv=None):
     """Print the benchmark figures."""
     parser = argparse.ArgumentParser(prog='neurodyn-nav bench', description=__doc__)
@@ -370,11 +383,18 @@ def main(argv=None):
     parser.add_argument('--quick', action='store_true', help='skip the Nav2 maps')
     parser.add_argument('--kernels-only', action='store_true',
                         help='only the kernel table (docs/benchmarks.md, bench_kernel.png)')
+    parser.add_argument('--scale-only', action='store_true',
+                        help='only the scale section (docs/benchmarks.md, bench_scale.png)')
     parser.add_argument('--docs', metavar='DIR', default=str(DOCS),
                         help='folder of benchmarks.md and figures/ (default: the source docs/)')
     args = parser.parse_args(argv)
     out = {'grids': {}, 'scenarios': {}, 'nav2_maps': {}, 'controller_us_per_command': {}}
     docs = pathlib.Path(args.docs)
+    if args.scale_only:
+        out['scale'] = scale(docs)
+        if args.json:
+            pathlib.Path(args.json).write_text(json.dumps(out, indent=1))
+        return 0
     if not args.kernels_only:  # first in the file: the table of the targets, filled in below
         write_section(docs / 'benchmarks.md', 'headline', '## Headline\n\n(being measured)\n')
     kernels = bench_kernels()
@@ -408,6 +428,7 @@ def main(argv=None):
           f'{out["topics"]["reaction_median_ms"]} ms, worst {out["topics"]["reaction_worst_ms"]}'
           ' ms', flush=True)
     if not args.quick:
+        out['scale'] = scale(docs)
         out['nav2_maps'] = realtime.bench_nav2(names=NAV2_MAPS)
         write_section(docs / 'benchmarks.md', 'nav2 maps', realtime.nav2_section(out['nav2_maps']))
     write_section(docs / 'benchmarks.md', 'headline', realtime.headline_section(out))

@@ -37,10 +37,9 @@ def _percentile(values, q):
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def core_cold_start():
-    """In this process: updates and time until the activity is at the robot; Dijkstra time."""
-    params = packaged_params()
-    planner = Planner(params.field, robot_radius=0.0, horizon=100000)
+def _house_spread(field_params):
+    """Run the house's cold start in this process; return (planner, passes, seconds)."""
+    planner = Planner(field_params, robot_radius=0.0, horizon=100000)
     planner.set_map(load_map(share_path(f'config/maps/{HOUSE}.yaml')))
     planner.set_pose(*START)
     for _ in range(10):  # the node's cycles before the goal: the obstacles' input settles
@@ -49,8 +48,15 @@ def core_cold_start():
     began = time.perf_counter()
     planner.set_goal(*GOAL)
     planner.spread(math.inf)  # what the node's slices run (spread_threads: decision 20)
-    field_s = time.perf_counter() - began
-    updates = planner.field.iterations - before
+    return planner, planner.field.iterations - before, time.perf_counter() - began
+
+
+def core_cold_start():
+    """In this process: passes and time until the activity is at the robot; Dijkstra time."""
+    params = packaged_params()
+    planner, updates, field_s = _house_spread(params.field)
+    _, sync_updates, sync_s = _house_spread(
+        dataclasses.replace(params.field, cold_start='synchronous'))
     rollout = planner.field.rollout(planner.present, 100000)
     length = sum(math.dist(planner.field.pose_of(a)[:2], planner.field.pose_of(b)[:2])
                  for a, b in zip(rollout, rollout[1:]))
@@ -58,16 +64,21 @@ def core_cold_start():
     optimum = shortest_path_length(planner.field, planner.present)
     dijkstra_s = time.perf_counter() - began
     return {'updates': updates, 'field_s': field_s, 'ms_per_update': 1000.0 * field_s / updates,
-            'hops': len(rollout) - 1, 'route_m': length, 'optimum_m': optimum,
-            'dijkstra_s': dijkstra_s}
+            'method': params.field.cold_start, 'synchronous_updates': sync_updates,
+            'synchronous_s': sync_s, 'hops': len(rollout) - 1, 'route_m': length,
+            'optimum_m': optimum, 'dijkstra_s': dijkstra_s}
 
 
-def _start_planner():
+def _start_planner(params_files=()):
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     command = [sys.executable, '-m', 'neurodyn_nav.ros.planner_node', '--ros-args',
-               '--params-file', str(share_path(PACKAGED)), '-p', 'robot_radius:=0.0']
+               '--params-file', str(share_path(PACKAGED))]
+    for path in params_files:
+        command += ['--params-file', str(path)]
+    if not params_files:
+        command += ['-p', 'robot_radius:=0.0']
     return subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
 
@@ -81,13 +92,17 @@ def _stop(process):
         process.wait()
 
 
-def over_topics(*, cold_starts=3, trials=50):
+def over_topics(*, cold_starts=3, trials=50, occupancy=None, start=None, goal=None,
+                params_files=(), wait=3.0, timeout=30.0):
     """
     Time cold starts and obstacle reactions over topics against planner processes.
 
     Each cold start is a fresh planner process (no activity left from an earlier goal: with one,
     the robot follows the old landscape while the new front spreads); the reaction trials run
-    against the last one.
+    against the last one. By default the house (START, GOAL, the packaged parameters with
+    robot radius 0); else ``occupancy`` (an OccupancyMap), ``start`` (x, y, yaw), ``goal``
+    (x, y) and ``params_files`` after the packaged ones; ``wait`` [s] after the process has
+    subscribed before the goal (its map taken, its obstacles settled).
     """
     import rclpy
     from geometry_msgs.msg import PoseStamped
@@ -108,9 +123,12 @@ def over_topics(*, cold_starts=3, trials=50):
         commands = []
         node.create_subscription(PoseStamped, 'command_pose', lambda m: commands.append(
             (time.monotonic(), m.pose.position.x, m.pose.position.y)), RELIABLE)
-        occupancy = load_map(share_path(f'config/maps/{HOUSE}.yaml'))
+        if occupancy is None:
+            occupancy = load_map(share_path(f'config/maps/{HOUSE}.yaml'))
+        start = START if start is None else tuple(start)
+        goal_xy = GOAL if goal is None else tuple(goal)
         g = occupancy.geometry
-        robot = list(START)
+        robot = list(start)
 
         def stamp():
             return node.get_clock().now().to_msg()
@@ -145,13 +163,13 @@ def over_topics(*, cold_starts=3, trials=50):
             if process is not None:
                 _stop(process)
                 spin_until(lambda: goal_pub.get_subscription_count() == 0, 10.0)
-            process = _start_planner()
+            process = _start_planner(params_files)
             assert spin_until(lambda: goal_pub.get_subscription_count() > 0 and
                               obstacles_pub.get_subscription_count() > 0, 60.0), 'no planner'
-            spin_for(3.0)  # the latched map and layer are taken
+            spin_for(wait)  # the latched map and layer are taken
             sent = time.monotonic()
-            goal(*GOAL)
-            if spin_until(lambda: commands and commands[-1][0] > sent, 30.0):
+            goal(*goal_xy)
+            if spin_until(lambda: commands and commands[-1][0] > sent, timeout):
                 colds.append(commands[-1][0] - sent)
         spin_for(3.0)
         latencies = []
@@ -165,9 +183,9 @@ def over_topics(*, cold_starts=3, trials=50):
                 latencies.append(commands[-1][0] - published)
             obstacles_pub.publish(layer([]))
             spin_for(0.5)
-            robot[0] = START[0] + 3.0  # away and back: the present location resynchronises
+            robot[0] = start[0] + 3.0  # away and back: the present location resynchronises
             spin_for(0.3)
-            robot[0] = START[0]
+            robot[0] = start[0]
             cleared = time.monotonic()
             spin_until(lambda: commands[-1][0] > cleared + 0.1 and
                        tuple(commands[-1][1:3]) == tuple(baseline), 10.0)
@@ -203,20 +221,24 @@ def cold_start_section(core, topics):
         f'| goal to first command over topics ({len(colds)} runs) | median '
         f'{statistics.median(colds):.3f} s, worst {max(colds):.3f} s |' if colds else
         '| goal to first command over topics | not measured |',
-        f'| the same spread in one process, no ROS (updates until the activity is at the '
-        f'robot) | {core["field_s"]:.3f} s ({core["updates"]} updates, '
-        f'{core["ms_per_update"]:.2f} ms each) |',
+        f'| the same spread in one process, no ROS (cold start `{core["method"]}`, decision 23 '
+        f'of docs/planner.md: passes until the activity is at the robot) | '
+        f'{core["field_s"]:.3f} s ({core["updates"]} passes, {core["ms_per_update"]:.2f} ms '
+        'each) |',
+        f'| the same with `cold_start: synchronous` (the paper: one hop per update) | '
+        f'{core["synchronous_s"]:.3f} s ({core["synchronous_updates"]} updates) |',
         f'| plain Dijkstra over the same lattice (`core/lattice_optimum.py`, the whole '
         f'route) | {core["dijkstra_s"]:.3f} s |',
         "| the paper's rate (one update per 50 ms cycle) | "
-        f'{core["updates"] * 0.05:.2f} s |', '',
-        'What limits it: the front crosses one hop per update, so the cold start is the number '
-        'of hops times the cost of one update of the spreading region (in one process '
-        f"{core['ms_per_update']:.1f} ms); the obstacles' input has settled before the goal "
-        '(the cycles after the map, decision 20), and over topics the slices take up to 95 % '
-        'of the time (`spread_budget`), the node and the probe sharing the two cores. The '
-        f'0.3 s target needs at most {300.0 / core["updates"]:.1f} ms per update of the '
-        'spreading front.', '']
+        f'{core["synchronous_updates"] * 0.05:.2f} s |', '',
+        'What limits it: with sweeps, the cost of a sweep of the whole grid (every neuron once, '
+        'in place) times the sweeps until the activity is at the robot (one when the route '
+        "runs in the first sweep's direction, a few more when it turns back); with the "
+        'synchronous update, the front crosses one hop per update, so the number of hops '
+        "times the cost of one update of the spreading region. The obstacles' input has "
+        'settled before the goal (the cycles after the map, decision 20), and over topics the '
+        'slices take up to 95 % of the time (`spread_budget`), the node and the probe sharing '
+        'the two cores.', '']
     return '\n'.join(lines) + '\n'
 
 
@@ -356,6 +378,52 @@ def place_first(path, name):
     path.write_text(text.rstrip('\n') + '\n')
 
 
+def scale_rows(scale):
+    """Return the headline's rows of issue 24 (the scale section's figures), or none."""
+    if not scale:
+        return []
+    rows = []
+    by = {(r['size_m'], round(r['planning_resolution'], 3), r['cold_start']): r
+          for r in scale['rows']}
+    for resolution, target in ((0.2, '<= 0.2 s'), (1.0, '<= 20 ms')):
+        r = by.get((100.0, resolution, 'sweep'))
+        if r and r['first_s'] is not None:
+            old = by.get((100.0, resolution, 'synchronous'))
+            rows.append((f'goal to first command, 100 m map at {resolution:g} m '
+                         f'({r["neurons"] / 1e6:.2f} M neurons), one process', target,
+                         f'{1000.0 * r["first_s"]:.0f} ms ({r["first_passes"]} sweeps)' +
+                         (f'; synchronous {old["first_s"]:.2f} s' if old and old['first_s']
+                          else '')))
+    if 'sweep' in scale.get('exponents', {}):
+        rows.append(('cold start against neurons, fitted exponent', '<= 1.1',
+                     f'{scale["exponents"]["sweep"]:.2f} (synchronous '
+                     f'{scale["exponents"].get("synchronous", float("nan")):.2f})'))
+    r = by.get((100.0, 0.2, 'sweep'))
+    if r:
+        rows.append(('peak memory at 6 M neurons', '<= 426 MB (355 MB + 20 %)',
+                     f'{r["peak_mb"]:.0f} MB'))
+    big = by.get((200.0, 0.2, 'sweep'))
+    if big:
+        rows.append(('200 m x 200 m at 0.2 m (24 M neurons): plans, peak memory', '<= 2 GiB',
+                     f'{"planned" if big["reached"] else "NOT planned"} in {big["full_s"]:.2f} '
+                     f's, {big["peak_mb"]:.0f} MB'))
+    topics = scale.get('topics')
+    if topics and topics['cold_start_s']:
+        colds = topics['cold_start_s']
+        rows.append(('goal to first command at 6 M neurons, over topics', '<= 0.3 s',
+                     f'{1000.0 * statistics.median(colds):.0f} ms median of {len(colds)} '
+                     f'(worst {1000.0 * max(colds):.0f} ms)'))
+        if topics['reaction_ms']:
+            rows.append(('obstacle reaction over topics at 6 M neurons, median / worst',
+                         '<= 25 ms', f'{topics["reaction_median_ms"]:.1f} ms / '
+                         f'{topics["reaction_worst_ms"]:.1f} ms'))
+    if r and 'reaction_ms' in r:
+        rows.append(('6 M neurons, settled: reaction to a box (one process)', '<= 25 ms',
+                     f'{r["reaction_ms"]:.1f} ms; a cycle {r["settled_cycle_ms"]:.2f} ms '
+                     f'settled, {r["steady_cycle_ms"]:.0f} ms right after the first command'))
+    return rows
+
+
 def headline_section(out):
     """Return the markdown of the headline table: each target of issue 10 and what was measured."""
     topics, core = out['topics'], out['cold_start']
@@ -390,9 +458,10 @@ def headline_section(out):
         rows.append((f'{name}: closed loop, small car', 'reached, no collision',
                      f'{"reached" if loop["reached"] else "NOT reached"}, '
                      f'{"COLLIDED" if loop["collided"] else "no collision"}'))
+    rows += scale_rows(out.get('scale'))
     lines = ['## Headline', '',
              'Written by `make bench` (`python -m neurodyn_nav bench`) in one run on this '
              'machine (2 cores shared with other work; figures, not timed tests).', '',
-             '| measure | target (issue 10) | measured |', '|---|---|---|']
+             '| measure | target (issues 10 and 24) | measured |', '|---|---|---|']
     lines += [f'| {a} | {b} | {c} |' for a, b, c in rows]
     return '\n'.join(lines) + '\n'

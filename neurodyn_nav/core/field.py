@@ -212,6 +212,7 @@ class NeuralField:
         self._reach_growing = False
         self._reach_box = None  # [y0, y1, x0, x1] cells that joined the reach in its last growth
         self._sweeps = 0  # sweeps of the present cold start (decision 23)
+        self._swept_from_zero = False  # they started from zero, no obstacle change since
         self._sweep_phase = 0  # its first order in SWEEP_ORDERS
         self._quiet_sweeps = 0  # the last sweeps in a row that made no neuron positive
         if obstacles is not None:
@@ -247,6 +248,7 @@ class NeuralField:
                              region=(int(rows[0]) - pad, int(rows[-1]) + 1 + pad,
                                      int(cols[0]) - pad, int(cols[-1]) + 1 + pad))
             self._reset_reach()
+            self._swept_from_zero = False
         return changed
 
     @property
@@ -313,6 +315,7 @@ class NeuralField:
         self._fed = True
         self._mark_target_dirty()
         self._reset_reach()
+        self._swept_from_zero = False  # a new input: begin_sweeps starts from zero again
 
     def _mark_target_dirty(self):
         if self._target_cell is not None:
@@ -326,6 +329,7 @@ class NeuralField:
         self._target_cell = None
         self._target_heading = None
         self._reset_reach()
+        self._swept_from_zero = False
 
     @property
     def target_cell(self):
@@ -390,6 +394,11 @@ class NeuralField:
         return (self._repr == 'ext' and self.params.kernel in ('auto', 'numba')
                 and ext_kernel.numba_kernel() is not None)
 
+    @property
+    def sweeps(self) -> int:
+        """Return the sweeps since :meth:`begin_sweeps` (decision 23)."""
+        return self._sweeps
+
     def begin_sweeps(self, *, toward=None) -> None:
         """
         Start a cold start by sweeps (decision 23): every neuron at zero, the reach restarted.
@@ -408,6 +417,7 @@ class NeuralField:
             self._exponent[...] = ext_kernel.ZERO_EXP
         self._sweeps = 0
         self._quiet_sweeps = 0
+        self._swept_from_zero = True
         self._reset_reach()
         self.touch()
 
@@ -442,10 +452,14 @@ class NeuralField:
             self.last_new_positive = new
             self._quiet_sweeps = 0 if new else self._quiet_sweeps + 1
             self.iterations += 1
-        self._reach[:, p:p + g.ny, p:p + g.nx] = self._state[:, p:p + g.ny, p:p + g.nx] > 0.0
-        self._reach_growing = self._target is not None and \
-            self._quiet_sweeps < len(SWEEP_ORDERS)
-        self._reach_box = [0, g.ny, 0, g.nx]
+        if self._swept_from_zero:  # every positive neuron is the present target's
+            self._reach[:, p:p + g.ny, p:p + g.nx] = \
+                self._state[:, p:p + g.ny, p:p + g.nx] > 0.0
+            self._reach_growing = self._target is not None and \
+                self._quiet_sweeps < len(SWEEP_ORDERS)
+            self._reach_box = [0, g.ny, 0, g.nx]
+        else:  # a change since: activity it cut off may be left, so the reach grows by a hop
+            self._grow_reach()
         self.touch()  # the next update recomputes every neuron
         self.update_seconds += time.perf_counter() - start
 

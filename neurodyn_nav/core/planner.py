@@ -12,11 +12,12 @@ from dataclasses import dataclass
 import math
 import time
 
-from neurodyn_nav.core.field import FieldParams, GoalError, NeuralField, prepare_kernel
+from neurodyn_nav.core.field import (FieldParams, GoalError, NeuralField, prepare_kernel,
+                                     SWEEP_ORDERS)
 from neurodyn_nav.core.lattice import MOTION_NAMES
 from neurodyn_nav.core.robot import CURVATURE_MARGIN
-from neurodyn_nav.core.world import (coarse_geometry, downsample, downsample_factor, MapError,
-                                     OccupancyMap, World)
+from neurodyn_nav.core.world import (coarse_geometry, downsample, downsample_changed,
+                                     downsample_factor, MapError, OccupancyMap, World)
 import numpy as np
 
 WAITING_FOR_MAP = 'waiting for map'
@@ -133,6 +134,7 @@ class Planner:
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
         self._cold = False  # a new goal or field whose activity has not reached the robot yet
         self._sweeping = None  # this cold start runs sweeps (True), updates (False), undecided
+        self._last_planning = None  # (world's occupied, its reduction) of planning_mask
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
         self.cusp_reach = 0.1
@@ -219,7 +221,16 @@ class Planner:
 
     def planning_mask(self):
         """Return the field's obstacles: the world's, inflated, reduced by :attr:`factor`."""
-        return downsample(self.world.occupied(), self.factor)
+        occupied = self.world.occupied()
+        last = self._last_planning
+        if last is not None and last[0] is occupied:
+            return last[1]
+        coarse = (downsample(occupied, self.factor) if last is None or
+                  last[1].shape != self.field.obstacles.shape or last[0].shape != occupied.shape
+                  else downsample_changed(occupied, last[0], last[1], self.factor))
+        coarse.flags.writeable = False  # kept for the next change: read-only
+        self._last_planning = (occupied, coarse)
+        return coarse
 
     def _free_cell(self, mask, x, y):
         cell = self.field.geometry.cell_of(x, y)
@@ -635,8 +646,13 @@ class Planner:
                 self.field.update(updates)
             return PlanStatus(WAITING_FOR_GOAL)
         began = time.perf_counter()
-        if not (budget > 0.0 and self._sweeping is not False and self.spreading()
-                and self.field_params.cold_start == 'sweep' and self.field.can_sweep):
+        if self._sweeping and self.field.can_sweep and not self.spreading() and \
+                self.field.sweeps < len(SWEEP_ORDERS):
+            # the robot is in the landscape after fewer sweeps than orders: the other orders
+            # fill in the ways the first did not take, one a cycle (decision 23)
+            self.field.sweep(1)
+        elif not (budget > 0.0 and self._sweeping is not False and self.spreading()
+                  and self.field_params.cold_start == 'sweep' and self.field.can_sweep):
             self.field.update(updates)  # (a cold start by sweeps: the sweeps replace it)
         if budget > 0.0:
             spent = time.perf_counter() - began

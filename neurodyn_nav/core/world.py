@@ -129,6 +129,33 @@ def inflate(mask, radius_cells):
     return out
 
 
+def changed_box(new, old, grow=0):
+    """Return the box ``(y0, y1, x0, x1)`` of the cells where ``new != old``, or None."""
+    diff = new != old
+    rows = np.flatnonzero(diff.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(diff.any(axis=0))
+    ny, nx = new.shape
+    return (max(0, int(rows[0]) - grow), min(ny, int(rows[-1]) + 1 + grow),
+            max(0, int(cols[0]) - grow), min(nx, int(cols[-1]) + 1 + grow))
+
+
+def inflate_changed(mask, old_mask, old_inflated, radius_cells):
+    """Return ``inflate(mask, radius_cells)`` from that of ``old_mask``: the changed box only."""
+    r = int(math.floor(max(0.0, float(radius_cells)) + 1e-9))
+    box = changed_box(mask, old_mask, grow=r)
+    if box is None:
+        return old_inflated
+    ny, nx = mask.shape
+    y0, y1, x0, x1 = box
+    a0, a1, b0, b1 = max(0, y0 - r), min(ny, y1 + r), max(0, x0 - r), min(nx, x1 + r)
+    out = old_inflated.copy()
+    out[y0:y1, x0:x1] = inflate(mask[a0:a1, b0:b1], radius_cells)[y0 - a0:y1 - a0,
+                                                                  x0 - b0:x1 - b0]
+    return out
+
+
 def _read_pnm(path):
     """Read a binary or ASCII PGM (P5/P2) with comments; return uint8/uint16 array (rows, cols)."""
     raw = path.read_bytes()
@@ -321,6 +348,7 @@ class World:
         self._removed = np.zeros(shape, dtype=bool)
         self._sensed = np.zeros(shape, dtype=bool)
         self._occupied = self._raw = None
+        self._last = None  # (raw, occupied) of the last inflation, for the next one
 
     @property
     def static_mask(self):
@@ -349,10 +377,20 @@ class World:
         return self._raw
 
     def occupied(self):
-        """Obstacle cells after inflation by the robot radius (cached until the layers change)."""
+        """
+        Obstacle cells after inflation by the robot radius (cached until the layers change).
+
+        After a change, only the box of the cells that changed, grown by the radius, is inflated
+        again (a layer change on a large map costs its box, not the map); the result is the
+        whole map's inflation (tested).
+        """
         if self._occupied is None:
             radius_cells = self.robot_radius / self.geometry.resolution
-            self._occupied = inflate(self.raw_mask(), radius_cells)
+            raw = self.raw_mask()
+            last = self._last
+            self._occupied = (inflate(raw, radius_cells) if last is None else
+                              inflate_changed(raw, last[0], last[1], radius_cells))
+            self._last = (raw, self._occupied)
         return self._occupied
 
     def add_box(self, box):
@@ -479,6 +517,24 @@ def downsample(mask, factor):
     return padded.reshape(cy, factor, cx, factor).any(axis=(1, 3))
 
 
+def downsample_changed(mask, old_mask, old_coarse, factor):
+    """Return ``downsample(mask, factor)`` from that of ``old_mask``: the changed box only."""
+    if factor == 1:
+        return np.asarray(mask, dtype=bool)
+    box = changed_box(mask, old_mask)
+    if box is None:
+        return old_coarse
+    y0, y1, x0, x1 = box
+    cy0, cy1, cx0, cx1 = y0 // factor, -(-y1 // factor), x0 // factor, -(-x1 // factor)
+    ny, nx = mask.shape
+    out = old_coarse.copy()
+    part = np.ones(((cy1 - cy0) * factor, (cx1 - cx0) * factor), dtype=bool)
+    fy1, fx1 = min(ny, cy1 * factor), min(nx, cx1 * factor)
+    part[:fy1 - cy0 * factor, :fx1 - cx0 * factor] = mask[cy0 * factor:fy1, cx0 * factor:fx1]
+    out[cy0:cy1, cx0:cx1] = part.reshape(cy1 - cy0, factor, cx1 - cx0, factor).any(axis=(1, 3))
+    return out
+
+
 def resample(data, source, target):
     """
     Resample a grid ``data`` [iy, ix] in ``source`` geometry onto ``target`` geometry.
@@ -495,6 +551,9 @@ def resample(data, source, target):
     valid_x = (sx >= 0) & (sx < source.nx)
     valid_y = (sy >= 0) & (sy < source.ny)
     out = np.full((target.ny, target.nx), -1, dtype=np.int8)
-    sub = np.asarray(data)[np.ix_(sy[valid_y], sx[valid_x])]
+    # rows, then columns (a fancy index over both was 2-3 x slower on 2000 x 2000)
+    sub = np.asarray(data).take(sy[valid_y], axis=0).take(sx[valid_x], axis=1)
+    if valid_y.all() and valid_x.all():
+        return np.ascontiguousarray(sub, dtype=np.int8)
     out[np.ix_(valid_y, valid_x)] = sub
     return out
