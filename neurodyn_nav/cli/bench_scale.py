@@ -186,7 +186,7 @@ def bench_scale(runs=RUNS) -> dict:
     rows = []
     for size, resolution, methods in runs:
         for method in methods:
-            steady = size == 100.0 and abs(resolution - 0.2) < 1e-9 and method == 'sweep'
+            steady = method == 'sweep'  # the steady rule is the same after either
             row = run_isolated(size=size, planning_resolution=resolution, cold_start=method,
                                steady=steady)
             print(f'scale: {row}', flush=True)
@@ -202,11 +202,11 @@ def bench_scale(runs=RUNS) -> dict:
 
 
 def scale_plot(results, path) -> None:
-    """Write the cold start against neurons, both methods, Smac's figures beside them."""
+    """Write the cold start and the reaction against neurons, Smac's figures beside them."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 5.0))
     for method, marker in (('sweep', 'o'), ('synchronous', 's')):
         rows = sorted((r for r in results['rows'] if r['cold_start'] == method and r['first_s']),
                       key=lambda r: r['neurons'])
@@ -224,9 +224,31 @@ def scale_plot(results, path) -> None:
                 xytext=(0, 3), textcoords='offset points')
     ax.set_xlabel('neurons (cells x 24 headings); Smac: cells x 72 angle bins')
     ax.set_ylabel('goal to first command [s], in one process')
-    ax.set_title('Cold start against map size (100 m and 200 m random maps, 10 % obstacles)')
+    ax.set_title('Cold start against map size')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8, loc='upper left')
+    steady = sorted((r for r in results['rows'] if 'reaction_ms' in r),
+                    key=lambda r: r['neurons'])
+    if steady:
+        n = [r['neurons'] for r in steady]
+        bx.loglog(n, [r['reaction_ms'] for r in steady], marker='o',
+                  label='reaction to a box on the route (layer in, one cycle)')
+        bx.loglog(n, [r['settled_cycle_ms'] for r in steady], marker='^',
+                  label='a cycle on the settled landscape')
+        bx.loglog(n, [r['steady_cycle_ms'] for r in steady], marker='v',
+                  label='a cycle right after the first command')
+        bx.axhline(25.0, color='tab:red', linestyle=':', linewidth=1)
+        bx.axhline(50.0, color='grey', linestyle='--', linewidth=1)
+        bx.annotate('20 Hz cycle: 50 ms', (n[0], 50.0), fontsize=7, xytext=(0, 3),
+                    textcoords='offset points')
+        bx.annotate('reaction target: 25 ms', (n[0], 25.0), fontsize=7, color='tab:red',
+                    xytext=(0, 3), textcoords='offset points')
+    bx.set_xlabel('neurons')
+    bx.set_ylabel('[ms], in one process (the same rule after either cold start)')
+    bx.set_title('The steady rule against map size')
+    bx.grid(True, which='both', alpha=0.3)
+    bx.legend(fontsize=8, loc='upper left')
+    fig.suptitle('100 m and 200 m random maps, 10 % obstacles (worlds.nav2_benchmark_map)')
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -273,13 +295,17 @@ def scale_section(results, *, load: str = '') -> str:
                      f'{topics["trials"]} trials).' if topics['reaction_ms'] else
                      'not measured.')]
     steady = [r for r in results['rows'] if 'reaction_ms' in r]
-    for r in steady:
-        lines += ['', f'The steady rule at {r["neurons"] / 1e6:.1f} M neurons, in one process: '
-                  f'a cycle right after the first command {r["steady_cycle_ms"]:.0f} ms '
-                  f'(median of 20, worst {r["steady_cycle_max_ms"]:.0f} ms: the landscape is '
-                  'still settling everywhere); on the settled landscape a cycle '
-                  f'{r["settled_cycle_ms"]:.2f} ms and the reaction to a 3 x 3 box on the route '
-                  f'about 10 hops ahead (layer in, one cycle) {r["reaction_ms"]:.1f} ms.']
+    if steady:
+        lines += ['', 'The steady rule (the same after either cold start), in one process: a '
+                  'cycle right after the first command (median of 20 and worst: the landscape '
+                  'is still settling everywhere, and the first cycles sweep the other orders), '
+                  'a cycle on the settled landscape (median of 10), and the reaction to a 3 x 3 '
+                  'box on the route about 10 hops ahead (layer in, one cycle):', '',
+                  '| neurons | cycle after the first command | settled cycle | reaction |',
+                  '|---|---|---|---|']
+        lines += [f'| {r["neurons"] / 1e6:.2f} M | {r["steady_cycle_ms"]:.0f} ms (worst '
+                  f'{r["steady_cycle_max_ms"]:.0f} ms) | {r["settled_cycle_ms"]:.2f} ms | '
+                  f'{r["reaction_ms"]:.1f} ms |' for r in steady]
     return '\n'.join(lines) + '\n'
 
 

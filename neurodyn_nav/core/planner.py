@@ -608,18 +608,22 @@ class Planner:
         """
         deadline = time.perf_counter() + budget
         threads = self.field_params.spread_threads  # the robot waits: both cores (decision 20)
-        if self._sweeping is None and self.spreading():  # decided once per cold start
-            self._sweeping = (self.field_params.cold_start == 'sweep' and self.field.can_sweep)
-            if self._sweeping:
-                self.field.begin_sweeps(toward=self.present)
         while self.spreading() and time.perf_counter() + cost <= deadline:
             start = time.perf_counter()
-            if self._sweeping:
+            if self._sweeps_cold():
                 self.field.sweep(1)
             else:
                 self.field.update(1, threads=threads)
             cost = time.perf_counter() - start
         return self.spreading()
+
+    def _sweeps_cold(self) -> bool:
+        """Return True when this cold start runs by sweeps (decision 23; decided once)."""
+        if self._sweeping is None:
+            self._sweeping = (self.field_params.cold_start == 'sweep' and self.field.can_sweep)
+            if self._sweeping:
+                self.field.begin_sweeps(toward=self.present)
+        return self._sweeping
 
     def cycle(self, updates=1, *, budget=0.0):
         """
@@ -646,14 +650,14 @@ class Planner:
                 self.field.update(updates)
             return PlanStatus(WAITING_FOR_GOAL)
         began = time.perf_counter()
-        if self._sweeping and self.field.can_sweep and not self.spreading() and \
-                self.field.sweeps < len(SWEEP_ORDERS):
+        if self.spreading() and self._sweeps_cold():
+            self.field.sweep(1)  # a sweep is this cycle's pass (decision 23)
+        elif self._sweeping and self.field.sweeps < len(SWEEP_ORDERS):
             # the robot is in the landscape after fewer sweeps than orders: the other orders
             # fill in the ways the first did not take, one a cycle (decision 23)
             self.field.sweep(1)
-        elif not (budget > 0.0 and self._sweeping is not False and self.spreading()
-                  and self.field_params.cold_start == 'sweep' and self.field.can_sweep):
-            self.field.update(updates)  # (a cold start by sweeps: the sweeps replace it)
+        else:
+            self.field.update(updates)
         if budget > 0.0:
             spent = time.perf_counter() - began
             self.spread(budget - spent, cost=spent / max(1, updates))
