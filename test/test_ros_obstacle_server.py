@@ -125,3 +125,52 @@ def test_a_plain_grid_becomes_the_held_layer(system):
     node.destroy_publisher(publisher)
     code, output = helper(node, 'add', '40', '20', '42', '22')  # builds on the plain grid
     assert code == 0 and 'holds 18 occupied' in output, output
+
+
+def test_a_request_not_answered_is_sent_again():
+    """A reply lost (here: delayed past RESEND) is made up for by the request sent again."""
+    import threading
+    import time
+
+    from nav_msgs.srv import LoadMap
+    from neurodyn_nav.ros import obstacles
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+    own = not rclpy.ok()
+    if own:
+        rclpy.init()
+    server = rclpy.create_node('slow_server')
+    calls = []
+    slow_done = threading.Event()
+
+    def serve(request, response):
+        calls.append(request.map_url)
+        if len(calls) == 1:
+            time.sleep(obstacles.RESEND + 2.0)  # the first reply comes too late
+            slow_done.set()
+        response.result = LoadMap.Response.RESULT_SUCCESS
+        return response
+    server.create_service(LoadMap, 'slow_update', serve, callback_group=ReentrantCallbackGroup())
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(server)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    client_node = rclpy.create_node('resending_client')
+    try:
+        client = client_node.create_client(LoadMap, 'slow_update')
+        assert client.wait_for_service(timeout_sec=20.0)
+        began = time.monotonic()
+        future = obstacles._call(client_node, client, LoadMap.Request(map_url='add 1 2 3 4'),
+                                 timeout=20.0)
+        took = time.monotonic() - began
+        assert future is not None and future.result().result == LoadMap.Response.RESULT_SUCCESS
+        assert calls[:2] == ['add 1 2 3 4'] * 2
+        assert obstacles.RESEND <= took < obstacles.RESEND + 2.0, took
+    finally:
+        slow_done.wait(10.0)
+        time.sleep(0.5)  # its late reply sent, before the nodes go
+        executor.shutdown()
+        client_node.destroy_node()
+        server.destroy_node()
+        if own:
+            rclpy.try_shutdown()

@@ -268,6 +268,34 @@ def _wait_held(node, digest: str, options):
     return ok, {name: node.held.get(name) for name in sorted(_reporters(node))}
 
 
+#: [s] a request not answered within this is sent again (within ``--wait``)
+RESEND = 2.0
+
+
+def _call(node, client, request, *, timeout: float):
+    """
+    Call the service; return the first answered future, or None after ``timeout`` [s].
+
+    A server that has just started lists its service before its reply writer has matched this
+    client, and a reply sent in that window is lost (seen in make test, test_ros_params); the
+    request is sent again every :data:`RESEND` s. The changes are set operations (add, remove,
+    clear), so a change applied twice is applied once.
+    """
+    clock = NodeTime(node)
+    end = clock.now() + timeout
+    futures = [client.call_async(request)]
+
+    def answered():
+        return next((f for f in futures if f.done()), None)
+    while True:
+        left = end - clock.now()
+        spin.spin_until_stopped(node, until=lambda: answered() is not None,
+                                timeout=max(0.0, min(RESEND, left)))
+        if answered() is not None or spin.stop_requested or clock.now() >= end:
+            return answered()
+        futures.append(client.call_async(request))
+
+
 def _via_server(node: ObstaclesHelper, options):
     """Send the change to the obstacle server; return the exit code, or None with no server."""
     client = node.create_client(LoadMap, SERVER_SERVICE)
@@ -298,12 +326,11 @@ def _via_server(node: ObstaclesHelper, options):
             print(f'obstacles: error: the obstacle server ({service}) is on the graph but its '
                   f'service did not become ready within {options.wait:g} s', file=sys.stderr)
             return 3
-    future = client.call_async(LoadMap.Request(map_url=change_text(options.action,
-                                                                   options.boxes)))
-    spin.spin_until_stopped(node, until=future.done, timeout=options.wait)
+    future = _call(node, client, LoadMap.Request(
+        map_url=change_text(options.action, options.boxes)), timeout=options.wait)
     if spin.stop_requested:
         return 0
-    if not future.done():
+    if future is None:
         print(f'obstacles: error: the obstacle server did not answer within {options.wait:g} s',
               file=sys.stderr)
         return 3
