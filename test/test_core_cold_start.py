@@ -217,24 +217,40 @@ def test_the_paper_is_one_parameter_away():
     assert updates >= len(planner.field.rollout(planner.present, 100000)) - 1
 
 
-def test_the_other_orders_fill_in_after_the_first_command():
-    """One sweep put the robot in the landscape; the next cycles sweep the other three orders."""
+def test_the_sweeps_go_on_until_settled_then_the_synchronous_rule():
+    """One sweep put the robot in the landscape; the next cycles sweep on to the fixed point."""
     planner, status, sweeps = cold_start('sweep', yaw=0.0)
     field = planner.field
     assert status.state == PLANNING and sweeps < 4
-    for _ in range(4 - sweeps):
+    while field.sweeps < 4 or not field.settled:
         before = field.iterations
         assert planner.cycle(1).state == PLANNING
         assert field.iterations == before + 1
+        assert field.sweeps < 100
+    done = field.sweeps
+    assert planner.cycle(1).state == PLANNING and field.sweeps == done  # synchronous again
+    synchronous, _, _ = cold_start('synchronous', yaw=0.0)
+    synchronous_fixed_point(synchronous.field)
+    within = reach(field)
+    assert np.abs(field.log_activity()[within] -
+                  synchronous.field.log_activity()[within]).max() < LN_TOLERANCE
+
+
+def test_a_change_ends_the_sweeps_and_the_robot_has_other_ways():
+    """After the first sweeps a box on the route: the synchronous rule, and a way round."""
+    planner, status, sweeps = cold_start('sweep', yaw=0.0)
+    field = planner.field
+    for _ in range(4 - sweeps):
+        assert planner.cycle(1).state == PLANNING
     assert field.sweeps == 4
-    assert planner.cycle(1).state == PLANNING and field.sweeps == 4  # the synchronous rule
-    # a box on the route just ahead: the landscape round the robot has other ways at once
     x, y, _ = field.pose_of(field.rollout(planner.present, 3)[-1])
     g = field.geometry
     data = np.zeros((g.ny, g.nx), dtype=np.int8)
     ix, iy = g.cell_of(x, y)
     data[iy - 1:iy + 2, ix - 1:ix + 2] = 100
     planner.set_obstacles(data, g)
+    assert not field.swept_from_zero
     status = planner.cycle(1)
+    assert field.sweeps == 4  # the synchronous transient (study 4.1), not a sweep
     assert status.state == PLANNING
     assert all(not planner.planning_mask()[g.cell_of(*p[:2])[::-1]] for p in status.plan)

@@ -93,7 +93,7 @@ def _stop(process):
 
 
 def over_topics(*, cold_starts=3, trials=50, occupancy=None, start=None, goal=None,
-                params_files=(), wait=3.0, timeout=30.0):
+                params_files=(), wait=3.0, timeout=30.0, settle=3.0):
     """
     Time cold starts and obstacle reactions over topics against planner processes.
 
@@ -102,7 +102,8 @@ def over_topics(*, cold_starts=3, trials=50, occupancy=None, start=None, goal=No
     against the last one. By default the house (START, GOAL, the packaged parameters with
     robot radius 0); else ``occupancy`` (an OccupancyMap), ``start`` (x, y, yaw), ``goal``
     (x, y) and ``params_files`` after the packaged ones; ``wait`` [s] after the process has
-    subscribed before the goal (its map taken, its obstacles settled).
+    subscribed before the goal (its map taken, its obstacles settled), ``settle`` [s] after
+    the last cold start before the reaction trials.
     """
     import rclpy
     from geometry_msgs.msg import PoseStamped
@@ -171,7 +172,7 @@ def over_topics(*, cold_starts=3, trials=50, occupancy=None, start=None, goal=No
             goal(*goal_xy)
             if spin_until(lambda: commands and commands[-1][0] > sent, timeout):
                 colds.append(commands[-1][0] - sent)
-        spin_for(3.0)
+        spin_for(settle)
         latencies = []
         for _ in range(trials):
             baseline = commands[-1][1:3]
@@ -394,6 +395,11 @@ def scale_rows(scale):
                          f'{1000.0 * r["first_s"]:.0f} ms ({r["first_passes"]} sweeps)' +
                          (f'; synchronous {old["first_s"]:.2f} s' if old and old['first_s']
                           else '')))
+    firsts = sorted(r['first_s'] for r in scale.get('seeds', []) if r['first_s'] is not None)
+    if len(firsts) > 1:
+        rows.append((f'the same at 0.2 m on {len(scale["seeds"])} maps (seeds), median / worst',
+                     '<= 0.2 s', f'{1000.0 * statistics.median(firsts):.0f} ms / '
+                     f'{1000.0 * firsts[-1]:.0f} ms'))
     if 'sweep' in scale.get('exponents', {}):
         rows.append(('cold start against neurons, fitted exponent', '<= 1.1',
                      f'{scale["exponents"]["sweep"]:.2f} (synchronous '

@@ -31,6 +31,8 @@ RUNS = ((100.0, 1.0, ('sweep', 'synchronous')), (100.0, 0.5, ('sweep', 'synchron
         (100.0, 0.2, ('sweep', 'synchronous')), (200.0, 0.2, ('sweep',)))
 ROBOT_RADIUS = 0.15  # [m] the small car of config/small_car.yaml
 SEED = 1
+#: the maps (and their far-apart start and goal) of the 6 M-neuron spread of first commands
+SEEDS = (1, 2, 3, 4, 5)
 DENSITY = 0.1
 
 
@@ -99,8 +101,24 @@ def plan_once(*, size: float, planning_resolution: float, cold_start: str, goal,
            'distance_m': math.dist(field.pose_of(start)[:2], g.center(gx, gy))}
     if steady and done:
         out.update(_steady(planner, rollout))
-    out['peak_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out['peak_mb'] = _peak_mb()
     return out
+
+
+def _peak_mb() -> float:
+    """
+    Return this process's peak resident memory [MB].
+
+    VmHWM of /proc/self/status (this program's); ``ru_maxrss`` keeps the parent's peak across
+    the fork and exec of a child on Linux (every child had read the 2 GB of the bench).
+    """
+    try:
+        for line in open('/proc/self/status'):
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _reachable_start(field, goal, start):
@@ -174,11 +192,12 @@ def _in_child(function: str, options: dict) -> dict:
 
 
 def run_isolated(*, size: float, planning_resolution: float, cold_start: str,
-                 steady: bool = False) -> dict:
+                 steady: bool = False, seed: int = SEED) -> dict:
     """Run :func:`plan_once` in a fresh process (its own peak memory); return its figures."""
-    where = _in_child('find_start', {'size': size, 'planning_resolution': planning_resolution})
+    where = _in_child('find_start', {'size': size, 'planning_resolution': planning_resolution,
+                                     'seed': seed})
     return _in_child('plan_once', dict(where, size=size, planning_resolution=planning_resolution,
-                                       cold_start=cold_start, steady=steady))
+                                       cold_start=cold_start, steady=steady, seed=seed))
 
 
 def bench_scale(runs=RUNS) -> dict:
@@ -191,6 +210,12 @@ def bench_scale(runs=RUNS) -> dict:
                                steady=steady)
             print(f'scale: {row}', flush=True)
             rows.append(row)
+    seeds = [rows[[r['planning_resolution'] for r in rows].index(0.2)]] + [
+        run_isolated(size=100.0, planning_resolution=0.2, cold_start='sweep', seed=seed)
+        for seed in SEEDS[1:]]
+    for seed, row in zip(SEEDS, seeds):
+        row['seed'] = seed
+        print(f'scale, seed {seed}: {row}', flush=True)
     fits = {}
     for method in ('sweep', 'synchronous'):
         points = [(r['neurons'], r['first_s']) for r in rows
@@ -198,7 +223,7 @@ def bench_scale(runs=RUNS) -> dict:
         if len(points) >= 2:
             n, t = np.log([p[0] for p in points]), np.log([p[1] for p in points])
             fits[method] = float(np.polyfit(n, t, 1)[0])
-    return {'rows': rows, 'exponents': fits}
+    return {'rows': rows, 'exponents': fits, 'seeds': seeds}
 
 
 def scale_plot(results, path) -> None:
@@ -217,16 +242,17 @@ def scale_plot(results, path) -> None:
                       marker=marker, label=f'neurodyn_nav, cold start: {label}')
     for label, cells, low, high in SMAC:
         ax.plot([cells, cells], [low, high], color='grey', linewidth=4, alpha=0.6)
-        ax.annotate(label, (cells, high), textcoords='offset points', xytext=(4, 2),
-                    fontsize=7, color='dimgrey')
+        ax.annotate(label, (cells, low), textcoords='offset points', xytext=(-4, -10),
+                    fontsize=7, color='dimgrey', ha='right')
     ax.axhline(0.2, color='tab:red', linestyle=':', linewidth=1)
-    ax.annotate('target at 6 M neurons: 0.2 s', (2e5, 0.2), fontsize=7, color='tab:red',
-                xytext=(0, 3), textcoords='offset points')
+    ax.annotate('target at 6 M neurons: 0.2 s', (6e6, 0.2), fontsize=7, color='tab:red',
+                xytext=(0, -10), textcoords='offset points', ha='center')
     ax.set_xlabel('neurons (cells x 24 headings); Smac: cells x 72 angle bins')
     ax.set_ylabel('goal to first command [s], in one process')
     ax.set_title('Cold start against map size')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8, loc='upper left')
+    ax.set_ylim(1e-3, 30.0)
     steady = sorted((r for r in results['rows'] if 'reaction_ms' in r),
                     key=lambda r: r['neurons'])
     if steady:
@@ -281,12 +307,24 @@ def scale_section(results, *, load: str = '') -> str:
     fits = results['exponents']
     lines += ['', "Fitted exponent of the first command's time against neurons (100 m maps): "
               + ', '.join(f'{m} {e:.2f}' for m, e in fits.items()) + '.']
+    seeds = results.get('seeds', [])
+    if seeds:
+        firsts = [r['first_s'] for r in seeds if r['first_s'] is not None]
+        lines += ['', f'At 6 M neurons on {len(seeds)} maps (seeds '
+                  f'{", ".join(str(r["seed"]) for r in seeds)}, each with its far-apart start '
+                  'and goal), sweep: goal to first command '
+                  + ', '.join(f'{1000.0 * r["first_s"]:.0f} ms ({r["first_passes"]} sweeps, '
+                              f'{r["distance_m"]:.0f} m apart)' if r['first_s'] is not None
+                              else 'not reached' for r in seeds)
+                  + (f'; median {1000.0 * statistics.median(firsts):.0f} ms.' if firsts
+                     else '.')]
     topics = results.get('topics')
     if topics and topics['cold_start_s']:
         colds = topics['cold_start_s']
         lines += ['', f'Over topics at {topics["neurons"] / 1e6:.1f} M neurons (the planner node '
                   'as a process with the packaged parameters and config/small_car.yaml, the map '
-                  'published by the probe, a fresh process per cold start): goal to first '
+                  'published by the probe, a fresh process per cold start; the reaction trials '
+                  '15 s after the last, its landscape settled): goal to first '
                   f'command median {1000.0 * statistics.median(colds):.0f} ms of {len(colds)} '
                   f'(worst {1000.0 * max(colds):.0f} ms); the reaction to a cell of the layer '
                   'on the command location, layer published to the changed command, median '
@@ -328,6 +366,7 @@ def over_topics_scale(*, cold_starts: int = 3, trials: int = 20) -> dict:
     goal = g.center(*where['goal'])
     out = bench_realtime.over_topics(
         cold_starts=cold_starts, trials=trials, occupancy=occupancy, start=start, goal=goal,
-        params_files=[share_path('config/small_car.yaml')], wait=8.0, timeout=60.0)
+        params_files=[share_path('config/small_car.yaml')], wait=8.0, timeout=60.0,
+        settle=15.0)
     out['neurons'] = g.nx * g.ny * 24
     return out

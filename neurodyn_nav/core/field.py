@@ -395,6 +395,11 @@ class NeuralField:
                 and ext_kernel.numba_kernel() is not None)
 
     @property
+    def swept_from_zero(self) -> bool:
+        """Return True while the sweeps since :meth:`begin_sweeps` saw no change of the inputs."""
+        return self._swept_from_zero
+
+    @property
     def sweeps(self) -> int:
         """Return the sweeps since :meth:`begin_sweeps` (decision 23)."""
         return self._sweeps

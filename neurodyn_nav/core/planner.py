@@ -42,6 +42,8 @@ ROBOT_IN_OBSTACLE = 'the robot is inside an obstacle (or within robot_radius of 
 #: Largest field (cells x headings) a map may give: about 20 bytes a neuron while it plans, so
 #: about 1 GiB (docs/robustness.md); a larger map is refused with a MapError.
 MAX_NEURONS = 50_000_000
+#: the most sweeps a cold start runs (decision 23; about 40 settle a 100 m map at 0.2 m)
+SETTLE_SWEEPS = 200
 #: a caught moving goal (:meth:`Planner.move_goal`) is followed again once it is this many
 #: xy_goal_tolerances from the robot
 FOLLOW_AGAIN = 2.0
@@ -652,9 +654,12 @@ class Planner:
         began = time.perf_counter()
         if self.spreading() and self._sweeps_cold():
             self.field.sweep(1)  # a sweep is this cycle's pass (decision 23)
-        elif self._sweeping and self.field.sweeps < len(SWEEP_ORDERS):
-            # the robot is in the landscape after fewer sweeps than orders: the other orders
-            # fill in the ways the first did not take, one a cycle (decision 23)
+        elif self._sweeping and self.field.swept_from_zero and \
+                self.field.sweeps < SETTLE_SWEEPS and \
+                (self.field.sweeps < len(SWEEP_ORDERS) or not self.field.settled):
+            # the robot is in the landscape: the sweeps go on, one a cycle, until every order
+            # has run and the landscape has settled (its fixed point), unless the obstacles or
+            # the target change first; the synchronous update then follows (decision 23)
             self.field.sweep(1)
         else:
             self.field.update(updates)
