@@ -395,6 +395,11 @@ class NeuralField:
                 and ext_kernel.numba_kernel() is not None)
 
     @property
+    def size(self) -> int:
+        """Return the number of neurons (cells x headings)."""
+        return self.n_theta * self.geometry.nx * self.geometry.ny
+
+    @property
     def swept_from_zero(self) -> bool:
         """Return True while the sweeps since :meth:`begin_sweeps` saw no change of the inputs."""
         return self._swept_from_zero

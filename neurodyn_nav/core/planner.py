@@ -44,6 +44,10 @@ ROBOT_IN_OBSTACLE = 'the robot is inside an obstacle (or within robot_radius of 
 MAX_NEURONS = 50_000_000
 #: the most sweeps a cold start runs (decision 23; about 40 settle a 100 m map at 0.2 m)
 SETTLE_SWEEPS = 200
+#: a field of at most this many neurons is swept until it settles after the first command; a
+#: larger one four sweeps (every order), then the synchronous update: a sweep of 1 M neurons
+#: takes about 25 ms here, half of a 20 Hz cycle (decision 23)
+SETTLE_NEURONS = 1_000_000
 #: a caught moving goal (:meth:`Planner.move_goal`) is followed again once it is this many
 #: xy_goal_tolerances from the robot
 FOLLOW_AGAIN = 2.0
@@ -655,11 +659,13 @@ class Planner:
         if self.spreading() and self._sweeps_cold():
             self.field.sweep(1)  # a sweep is this cycle's pass (decision 23)
         elif self._sweeping and self.field.swept_from_zero and \
-                self.field.sweeps < SETTLE_SWEEPS and \
-                (self.field.sweeps < len(SWEEP_ORDERS) or not self.field.settled):
+                self.field.sweeps < SETTLE_SWEEPS and (
+                    self.field.sweeps < len(SWEEP_ORDERS) or
+                    (self.field.size <= SETTLE_NEURONS and not self.field.settled)):
             # the robot is in the landscape: the sweeps go on, one a cycle, until every order
-            # has run and the landscape has settled (its fixed point), unless the obstacles or
-            # the target change first; the synchronous update then follows (decision 23)
+            # has run and, on a field of at most SETTLE_NEURONS, until the landscape has
+            # settled, unless the obstacles or the target change first; the synchronous update
+            # then follows (decision 23)
             self.field.sweep(1)
         else:
             self.field.update(updates)
