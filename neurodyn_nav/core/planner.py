@@ -140,6 +140,7 @@ class Planner:
         self.goal_blocked = False  # the obstacles cover the goal: the field has no target
         self._cold = False  # a new goal or field whose activity has not reached the robot yet
         self._sweeping = None  # this cold start runs sweeps (True), updates (False), undecided
+        self._swept_out = False  # its sweeps have ended: the synchronous update is the rule
         self._last_planning = None  # (world's occupied, its reduction) of planning_mask
         #: [cells] at a cusp the present location advances once the robot is this close to it
         #: along the motion (docs/closed_loop.md, decision 5); None: the paper-era reach rule
@@ -198,6 +199,7 @@ class Planner:
             self.present = None
             self._cold = True
             self._sweeping = None
+            self._swept_out = False
             self.goal_blocked = False
         self._visits.clear()
         self._apply_obstacles(retarget=not same)
@@ -296,6 +298,7 @@ class Planner:
         self.goal = (float(x), float(y), None if yaw is None else float(yaw))
         self._cold = True
         self._sweeping = None
+        self._swept_out = False
         self.goal_blocked = False
         self.halt = None
         self._visits.clear()
@@ -658,7 +661,7 @@ class Planner:
         began = time.perf_counter()
         if self.spreading() and self._sweeps_cold():
             self.field.sweep(1)  # a sweep is this cycle's pass (decision 23)
-        elif self._sweeping and self.field.swept_from_zero and \
+        elif self._sweeping and not self._swept_out and self.field.swept_from_zero and \
                 self.field.sweeps < SETTLE_SWEEPS and (
                     self.field.sweeps < len(SWEEP_ORDERS) or
                     (self.field.size <= SETTLE_NEURONS and not self.field.settled)):
@@ -668,6 +671,7 @@ class Planner:
             # then follows (decision 23)
             self.field.sweep(1)
         else:
+            self._swept_out = bool(self._sweeping)  # handed over: the synchronous rule stays
             self.field.update(updates)
         if budget > 0.0:
             spent = time.perf_counter() - began
