@@ -266,6 +266,32 @@ def reaction_section(topics):
     return '\n'.join(lines) + '\n'
 
 
+def plan_to_target(planner, *, max_updates: int = 6000, began: float = None) -> dict:
+    """
+    Cycle the planner (spreading budget 1 s) until the rollout from the robot ends at the target.
+
+    Returns the seconds and passes to the first ``planning`` status (``first_s``,
+    ``first_passes``; None if none) and to the full plan (``full_s``, ``full_passes``), and
+    ``reached``. ``began``: the ``time.perf_counter()`` the times count from (default: now).
+    """
+    field = planner.field
+    began = time.perf_counter() if began is None else began
+    before = field.iterations
+    first_s = first_passes = None
+    done = False
+    while field.iterations - before < max_updates and not done:
+        status = planner.cycle(1, budget=1.0)
+        if status.state == PLANNING and first_s is None:
+            first_s, first_passes = time.perf_counter() - began, field.iterations - before
+        done = status.state == PLANNING and field.at_target(
+            field.rollout(planner.present, 100000)[-1])
+        if status.state not in (PLANNING, WAITING_FOR_ACTIVITY):
+            break
+    return {'first_s': first_s, 'first_passes': first_passes,
+            'full_s': time.perf_counter() - began, 'full_passes': field.iterations - before,
+            'reached': bool(done)}
+
+
 def _plan_nav2(path, *, planning_resolution, robot_radius, max_updates=6000):
     planner = Planner(FieldParams(), robot_radius=robot_radius, horizon=100000,
                       planning_resolution=planning_resolution)
@@ -278,15 +304,8 @@ def _plan_nav2(path, *, planning_resolution, robot_radius, max_updates=6000):
     planner.set_goal(*g.center(gx, gy))
     planner.set_pose(*g.center(sx, sy), 0.0)
     field = planner.field
-    began = time.perf_counter()
-    done = False
-    while field.iterations < max_updates and not done:
-        status = planner.cycle(1, budget=1.0)
-        done = status.state == PLANNING and field.at_target(
-            field.rollout(planner.present, 100000)[-1])
-        if status.state not in (PLANNING, WAITING_FOR_ACTIVITY):
-            break
-    plan_s = time.perf_counter() - began
+    result = plan_to_target(planner, max_updates=max_updates)
+    done, plan_s = result['reached'], result['full_s']
     rollout = field.rollout(planner.present, 100000)
     length = sum(math.dist(field.pose_of(a)[:2], field.pose_of(b)[:2])
                  for a, b in zip(rollout, rollout[1:]))

@@ -18,7 +18,7 @@ import sys
 import time
 
 from neurodyn_nav.core.field import FieldParams
-from neurodyn_nav.core.planner import Planner, PLANNING, WAITING_FOR_ACTIVITY
+from neurodyn_nav.core.planner import Planner
 from neurodyn_nav.core.worlds import nav2_benchmark_map
 import numpy as np
 
@@ -67,6 +67,7 @@ def plan_once(*, size: float, planning_resolution: float, cold_start: str, goal,
     the passes (sweeps or updates), the process's peak resident memory. ``steady``: then 20
     cycles of the steady rule, and on the landscape settled the reaction to a box near the robot.
     """
+    from neurodyn_nav.cli.bench_realtime import plan_to_target
     from neurodyn_nav.core import kernel
     kernel.numba_kernel(wait=True)
     planner, load_s = _planner(size, planning_resolution, cold_start, seed, density)
@@ -78,27 +79,16 @@ def plan_once(*, size: float, planning_resolution: float, cold_start: str, goal,
     g = field.geometry
     start, (gx, gy) = tuple(start), goal
     planner.set_pose(*field.pose_of(start))
-    before = field.iterations
     began = time.perf_counter()
     planner.set_goal(*g.center(gx, gy))
-    first_s = first_passes = None
-    done = False
-    while field.iterations - before < 20000 and not done:
-        status = planner.cycle(1, budget=1.0)
-        if status.state == PLANNING and first_s is None:
-            first_s, first_passes = time.perf_counter() - began, field.iterations - before
-        done = status.state == PLANNING and field.at_target(
-            field.rollout(planner.present, 100000)[-1])
-        if status.state not in (PLANNING, WAITING_FOR_ACTIVITY):
-            break
-    full_s = time.perf_counter() - began
+    result = plan_to_target(planner, max_updates=20000, began=began)
+    done = result['reached']
     rollout = field.rollout(planner.present, 100000)
-    out = {'size_m': size, 'planning_resolution': planning_resolution, 'cold_start': cold_start,
-           'cells': f'{g.nx} x {g.ny}', 'neurons': int(np.prod(field.shape)),
-           'load_s': load_s, 'first_s': first_s, 'first_passes': first_passes,
-           'full_s': full_s, 'full_passes': field.iterations - before, 'reached': bool(done),
-           'hops': len(rollout) - 1,
-           'distance_m': math.dist(field.pose_of(start)[:2], g.center(gx, gy))}
+    out = dict(result, size_m=size, planning_resolution=planning_resolution,
+               cold_start=cold_start, cells=f'{g.nx} x {g.ny}',
+               neurons=int(np.prod(field.shape)), load_s=load_s)
+    out.update(hops=len(rollout) - 1,
+               distance_m=math.dist(field.pose_of(start)[:2], g.center(gx, gy)))
     if steady and done:
         out.update(_steady(planner, rollout))
     out['peak_mb'] = _peak_mb()
