@@ -31,6 +31,7 @@ import time
 from neurodyn_nav.core import kernel as ext_kernel
 from neurodyn_nav.core.lattice import build_lattice, distinct_offsets, motion_masks
 from neurodyn_nav.core.lattice import segment_cells
+from neurodyn_nav.core.world import changed_box
 import numpy as np
 
 
@@ -232,12 +233,10 @@ class NeuralField:
         if self._target_cell is not None and mask[self._target_cell[1], self._target_cell[0]]:
             raise GoalError('the new obstacles cover the target cell '
                             f'{self._target_cell}: keep the target out of obstacles')
-        diff = mask != self._obstacles
-        if diff.any():
-            rows = np.flatnonzero(diff.any(axis=1))
-            cols = np.flatnonzero(diff.any(axis=0))
-            self._mark_dirty(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
-        changed = bool(diff.any())
+        box = changed_box(mask, self._obstacles)  # (y0, y1, x0, x1) of the change, or None
+        if box is not None:
+            self._mark_dirty(*box)
+        changed = box is not None
         self._obstacles = mask.copy()
         g = self.geometry
         self._obstacles_padded[self._pad:self._pad + g.ny, self._pad:self._pad + g.nx] = mask
@@ -245,8 +244,7 @@ class NeuralField:
             if self._free is not None:
                 pad = self._pad
                 motion_masks(mask, self._offsets, out=self._free,
-                             region=(int(rows[0]) - pad, int(rows[-1]) + 1 + pad,
-                                     int(cols[0]) - pad, int(cols[-1]) + 1 + pad))
+                             region=(box[0] - pad, box[1] + pad, box[2] - pad, box[3] + pad))
             self._reset_reach()
             self._swept_from_zero = False
         return changed

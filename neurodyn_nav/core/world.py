@@ -526,12 +526,11 @@ def downsample_changed(mask, old_mask, old_coarse, factor):
         return old_coarse
     y0, y1, x0, x1 = box
     cy0, cy1, cx0, cx1 = y0 // factor, -(-y1 // factor), x0 // factor, -(-x1 // factor)
-    ny, nx = mask.shape
     out = old_coarse.copy()
-    part = np.ones(((cy1 - cy0) * factor, (cx1 - cx0) * factor), dtype=bool)
-    fy1, fx1 = min(ny, cy1 * factor), min(nx, cx1 * factor)
-    part[:fy1 - cy0 * factor, :fx1 - cx0 * factor] = mask[cy0 * factor:fy1, cx0 * factor:fx1]
-    out[cy0:cy1, cx0:cx1] = part.reshape(cy1 - cy0, factor, cx1 - cx0, factor).any(axis=(1, 3))
+    # the coarse cells of the box, reduced as the whole map is (the edge padded as obstacles)
+    out[cy0:cy1, cx0:cx1] = downsample(
+        np.asarray(mask, dtype=bool)[cy0 * factor:cy1 * factor, cx0 * factor:cx1 * factor],
+        factor)
     return out
 
 
